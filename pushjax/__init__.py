@@ -1,0 +1,36 @@
+"""pushjax: observing the pose and motion of a pushed polygon from contact.
+
+Importing pushjax switches JAX to float64 (`jax_enable_x64`), since the physics and
+the observers need it.
+"""
+
+import jax as _jax
+
+_jax.config.update("jax_enable_x64", True)
+
+from ._dynamics import ContactForce as ContactForce
+from ._dynamics import Mode as Mode
+from ._dynamics import contact_frame as contact_frame
+from ._dynamics import contact_friction as contact_friction
+from ._dynamics import finger_in_contact_frame as finger_in_contact_frame
+from ._dynamics import frictionless_vector_field as frictionless_vector_field
+from ._dynamics import mode_vector_field as mode_vector_field
+from ._dynamics import rolling_vector_field as rolling_vector_field
+from ._dynamics import select_mode as select_mode
+from ._dynamics import sliding_vector_field as sliding_vector_field
+from ._dynamics import slip_velocity as slip_velocity
+from ._dynamics import world_pose as world_pose
+from ._friction import support_friction as support_friction
+from ._geometry import Finger as Finger
+from ._geometry import Polygon as Polygon
+from ._push import Push as Push
+from ._push import finger_motion as finger_motion
+from ._push import jump_times as jump_times
+from ._simulate import TRAJECTORY_COLUMNS as TRAJECTORY_COLUMNS
+from ._simulate import Outcome as Outcome
+from ._simulate import Trajectory as Trajectory
+from ._simulate import initial_state as initial_state
+from ._simulate import simulate as simulate
+from ._system import PushSystem as PushSystem
+
+__version__ = "0.1.0"

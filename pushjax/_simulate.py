@@ -1,0 +1,393 @@
+"""Simulation of one push with diffrax, with contact-mode switching and events.
+
+`simulate` integrates MODEL.md's reduced 4-state `(s, u, omega, v_T)` segment by
+segment. A segment ends at the next jump of the finger acceleration (so steps land
+exactly on every jump), at the end of the push, or at the first event:
+
+- the contact reaching an end of the edge (`u = u_lo` or `u = u_hi`): stop, `LEFT_EDGE`;
+- separation (`f_n` crossing 0 downwards): stop, `SEPARATED`;
+- stick → slip (`|f_t|` reaching `μ_c f_n` while rolling): continue sliding with
+  `σ = -sign f_t`;
+- slip → stick (the slip velocity reaching 0 while sliding): re-select the mode at
+  zero slip (rolling if its force is inside the cone, else sliding the other way).
+
+All event conditions are folded into one scalar "violation" (the largest of the
+active ones, each negative while the model holds), located to ~1e-12 s by Newton's
+method on diffrax's dense output. At each segment start the current mode is checked
+again against the new acceleration: rolling whose force leaves the cone slides, and
+`f_n < 0` is a separation at that instant.
+
+Value-dependent failures are never exceptions: they become the trial's `outcome`
+(`Outcome`), and every returned number is finite.
+"""
+
+from __future__ import annotations
+
+import enum
+
+import diffrax
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optimistix as optx
+
+from ._dynamics import (
+    Mode,
+    contact_frame,
+    mode_vector_field,
+    select_mode,
+    sliding_denominator,
+    slip_velocity,
+    world_pose,
+)
+from ._push import Push, finger_motion, jump_times
+from ._system import PushSystem
+from ._types import Array, ContactState
+
+__all__ = ["Outcome", "Trajectory", "initial_state", "simulate", "TRAJECTORY_COLUMNS"]
+
+TRAJECTORY_COLUMNS = ("t", "s", "u", "omega", "v_T", "x", "y", "theta", "f_n", "f_t", "mode")
+
+
+class Outcome(enum.IntEnum):
+    """How a simulated push ended (a per-trial status, never an exception)."""
+
+    COMPLETED = 0
+    LEFT_EDGE = 1  # the contact reached an end of the edge at `end_time`
+    SEPARATED = 2  # f_n < 0: the finger lost contact at `end_time`
+    SOLVER_FAILED = 3  # max_steps reached or a non-finite state
+    TOO_MANY_SWITCHES = 4  # more mode switches than `max_switches` (chattering)
+    INCONSISTENT = 5  # no consistent contact mode (Painlevé sliding, or slip when rolling only)
+    INVALID_INITIAL = 6  # initial state non-finite or contact not inside the edge
+
+    @property
+    def label(self) -> str:
+        return self.name.lower()
+
+
+class Trajectory(eqx.Module):
+    """A simulated push sampled at `t` (shape `(N,)` per field; `(B, N)` when vmapped).
+
+    Columns follow `TRAJECTORY_COLUMNS`: `t, s, u, omega, v_T` (the reduced state),
+    `x, y, theta` (world pose, see `pushjax.world_pose`), `f_n, f_t` (contact force on
+    the object along `n` and `T`, in dyn) and `mode` (`pushjax.Mode`). Samples after
+    the push ended (`t > end_time`) have `valid = False` and hold the final values.
+
+    `outcome` is an `Outcome` integer, `end_time` the time the push ended (the event
+    time, or the duration), `final_state` the state then, and `num_switches` the
+    number of contact-mode switches.
+    """
+
+    t: Array
+    s: Array
+    u: Array
+    omega: Array
+    v_T: Array
+    x: Array
+    y: Array
+    theta: Array
+    f_n: Array
+    f_t: Array
+    mode: Array
+    valid: Array
+    outcome: Array
+    end_time: Array
+    final_state: Array
+    num_switches: Array
+
+    def columns(self) -> dict[str, Array]:
+        return {name: getattr(self, name) for name in TRAJECTORY_COLUMNS}
+
+
+def initial_state(
+    system: PushSystem,
+    push: Push,
+    contact,
+    normal_angle,
+    velocity=None,
+    omega=0.0,
+    *,
+    where: str = "initial",
+) -> ContactState:
+    """Build and validate `(s, u, omega, v_T)` at t = 0, outside `jit`.
+
+    - `contact`: `u₀`, strictly inside the contact edge's `(u_lo, u_hi)`.
+    - `normal_angle`: direction of `n` (finger centre → contact) in the world, rad;
+      `s₀ = r · normal_angle`.
+    - `velocity`: object centroid velocity `(2,)` in the world (default: the
+      finger's, i.e. moving with it) and `omega` (default 0). They must satisfy the
+      contact constraint `v·n = v_F·n - u ω`; with rolling-only contact also no slip.
+    """
+    u0 = float(contact)
+    lo, hi = float(system.u_lo), float(system.u_hi)
+    if not np.isfinite(u0) or not lo < u0 < hi:
+        raise ValueError(
+            f"{where}.contact: u = {u0} is not inside contact edge "
+            f"{int(system.edge)} (u must be in ({lo:.6g}, {hi:.6g}))"
+        )
+    phi = float(normal_angle)
+    if not np.isfinite(phi):
+        raise ValueError(f"{where}.normal_angle: must be finite, got {phi}")
+    omega = float(omega)
+    if not np.isfinite(omega):
+        raise ValueError(f"{where}.omega: must be finite, got {omega}")
+    r = float(system.finger_radius)
+    n = np.array([np.cos(phi), np.sin(phi)])
+    tangent = np.array([-n[1], n[0]])
+    v_F = np.asarray(push.velocity)
+    if velocity is None:
+        v = v_F + omega * (float(system.d) * tangent - u0 * n)
+    else:
+        v = np.asarray(velocity, dtype=float)
+        if v.shape != (2,) or not np.isfinite(v).all():
+            raise ValueError(f"{where}.velocity: must be a finite pair [vx, vy], got {velocity!r}")
+        gap = v @ n - (v_F @ n - u0 * omega)
+        if abs(gap) > 1e-9 * (1.0 + np.abs(v_F).max()):
+            raise ValueError(
+                f"{where}.velocity: violates the contact constraint v·n = v_F·n - u ω "
+                f"by {gap:.3g} cm/s (the object would leave or penetrate the finger)"
+            )
+    v_T = float(v @ tangent)
+    if np.isinf(float(system.contact_mu)):
+        slip = v_T - float(system.d) * omega - v_F @ tangent
+        if abs(slip) > 1e-9 * (1.0 + np.abs(v_F).max()):
+            raise ValueError(
+                f"{where}.velocity: rolling-only contact (friction.contact = inf) needs zero "
+                f"slip, but v_T - d ω - v_F·T = {slip:.3g} cm/s"
+            )
+    return jnp.array([r * phi, u0, omega, v_T])
+
+
+def _segment_inputs(push: Push, t):
+    """Finger velocity at `t` and the acceleration held over the segment starting at `t`."""
+    _, v_F, a_F = finger_motion(push, t)
+    return v_F, a_F
+
+
+def _violations(system: PushSystem, mode, y, v_F, a_F):
+    """Event conditions, each < 0 while the model holds: edge ends, separation, cone, slip."""
+    _, force = mode_vector_field(system, mode, y, v_F, a_F)
+    mu_c = system.contact_mu
+    rolling = mode == Mode.ROLLING
+    sliding = (mode == Mode.SLIDING_POSITIVE) | (mode == Mode.SLIDING_NEGATIVE)
+    sigma = jnp.where(mode == Mode.SLIDING_POSITIVE, 1.0, -1.0)
+    # Rolling-only contact (mu_c = inf) never leaves the cone; keep the value finite.
+    cone = jnp.where(
+        rolling & jnp.isfinite(mu_c),
+        jnp.abs(force.tangential) - jnp.where(jnp.isfinite(mu_c), mu_c, 0.0) * force.normal,
+        -1.0,
+    )
+    slip = jnp.where(sliding, -sigma * slip_velocity(system, y, v_F), -1.0)
+    return jnp.stack([system.u_lo - y[1], y[1] - system.u_hi, -force.normal, cone, slip])
+
+
+_EDGE_LO, _EDGE_HI, _SEPARATION, _CONE, _SLIP = range(5)
+
+
+@eqx.filter_jit
+def simulate(
+    system: PushSystem,
+    push: Push,
+    state0: ContactState,
+    duration,
+    *,
+    num_samples: int = 301,
+    rtol: float = 1e-10,
+    atol: float = 1e-10,
+    max_steps: int = 4096,
+    max_switches: int = 16,
+    solver: diffrax.AbstractSolver | None = None,
+    adjoint: diffrax.AbstractAdjoint | None = None,
+) -> Trajectory:
+    """Simulate one push for `duration` seconds from `state0 = (s, u, omega, v_T)`.
+
+    The initial mode is `pushjax.select_mode` at `state0`. Samples are
+    `linspace(0, duration, num_samples)` from diffrax's dense output (Tsit5 by default,
+    adaptive PID steps with `rtol`, `atol`). Pure and single-sample: `jax.vmap` it
+    over systems, pushes, initial states or durations; one jit serves the batch. A
+    trial's failure is its own `outcome` and cannot turn its neighbours into NaN.
+    Returns a `Trajectory`.
+
+    Differentiation: the default (`adjoint=None`, diffrax's
+    `RecursiveCheckpointAdjoint` inside a checkpointed segment loop) supports
+    `jax.grad`; pass `adjoint=diffrax.ForwardMode()` for `jax.jvp`/`jax.jacfwd`, which
+    is cheaper for a few parameters. Gradients flow through event times (diffrax
+    differentiates the root find implicitly).
+    """
+    solver = diffrax.Tsit5() if solver is None else solver
+    duration = jnp.asarray(duration, dtype=float)
+    state0 = jnp.asarray(state0, dtype=float)
+    ts = jnp.linspace(0.0, duration, num_samples)
+    jumps = jump_times(push)
+    max_segments = max_switches + jumps.shape[0] + 1
+
+    def field(t, y, args):
+        mode, t_seg, v_seg, a_seg = args
+        return mode_vector_field(system, mode, y, v_seg + a_seg * (t - t_seg), a_seg)[0]
+
+    def event_fn(t, y, args, **kwargs):
+        mode, t_seg, v_seg, a_seg = args
+        return jnp.max(_violations(system, mode, y, v_seg + a_seg * (t - t_seg), a_seg))
+
+    term = diffrax.ODETerm(field)
+    event = diffrax.Event(event_fn, root_finder=optx.Newton(rtol=1e-13, atol=1e-13), direction=True)
+    controller = diffrax.PIDController(rtol=rtol, atol=atol)
+
+    def start_segment(t, y, mode):
+        """Re-check the mode against the acceleration of the segment that starts at t."""
+        v_F, a_F = _segment_inputs(push, t)
+        _, force = mode_vector_field(system, mode, y, v_F, a_F)
+        mu_c = system.contact_mu
+        off_cone = (mode == Mode.ROLLING) & (jnp.abs(force.tangential) > mu_c * force.normal)
+        slide = jnp.where(force.tangential > 0, Mode.SLIDING_NEGATIVE, Mode.SLIDING_POSITIVE)
+        mode = jnp.where(off_cone, slide, mode).astype(jnp.int32)
+        _, force = mode_vector_field(system, mode, y, v_F, a_F)
+        separated = force.normal < 0
+        inconsistent = sliding_denominator(system, mode, y[1]) <= 0
+        return mode, separated, inconsistent, off_cone
+
+    def body(carry):
+        i, t, y, mode, done, outcome, switches, out_y, out_mode, out_valid = carry
+        mode, separated, inconsistent, switched = start_segment(t, y, mode)
+        stop_now = separated | inconsistent
+        outcome = jnp.where(
+            stop_now, jnp.where(separated, Outcome.SEPARATED, Outcome.INCONSISTENT), outcome
+        )
+        active = ~done & ~stop_now
+        next_jump = jnp.min(jnp.where(jumps > t * (1 + 1e-13) + 1e-13, jumps, jnp.inf))
+        t_stop = jnp.minimum(next_jump, duration)
+        # Finished lanes of a vmapped batch still run the (selected-away) body: give
+        # them a trivial, well-posed step so they cannot slow or poison the batch.
+        t_stop = jnp.where(active, t_stop, t + 1e-9)
+        y_safe = jnp.where(active, y, jnp.array([0.0, 0.5 * (system.u_lo + system.u_hi), 0.0, 0.0]))
+        mode_safe = jnp.where(active, mode, Mode.FRICTIONLESS)
+        v_F, a_F = _segment_inputs(push, t)
+        sol = diffrax.diffeqsolve(
+            term,
+            solver,
+            t0=t,
+            t1=t_stop,
+            dt0=None,
+            y0=y_safe,
+            args=(mode_safe, t, v_F, a_F),
+            saveat=diffrax.SaveAt(t1=True, dense=True),
+            stepsize_controller=controller,
+            event=event,
+            max_steps=max_steps,
+            throw=False,
+            **({} if adjoint is None else {"adjoint": adjoint}),
+        )
+        t_end = sol.ts[-1]
+        y_end = sol.ys[-1]
+        hit = sol.result == diffrax.RESULTS.event_occurred
+        failed = ~((sol.result == diffrax.RESULTS.successful) | hit) | ~jnp.all(jnp.isfinite(y_end))
+        failed = failed | ~jnp.isfinite(t_end)
+        # Samples inside this segment, from the dense output.
+        in_seg = active & ~failed & (ts >= t) & (ts <= t_end)
+        y_samples = jax.vmap(sol.evaluate)(jnp.clip(ts, t, jnp.where(failed, t_stop, t_end)))
+        out_y = jnp.where(in_seg[:, None], y_samples, out_y)
+        out_mode = jnp.where(in_seg, mode, out_mode)
+        out_valid = out_valid | in_seg
+        # What ended the segment.
+        v_end = v_F + a_F * (t_end - t)
+        which = jnp.argmax(_violations(system, mode, y_end, v_end, a_F))
+        left = hit & ((which == _EDGE_LO) | (which == _EDGE_HI))
+        sep = hit & (which == _SEPARATION)
+        cone = hit & (which == _CONE)
+        slip0 = hit & (which == _SLIP)
+        # Stick -> slip: friction at the cone limit, sliding opposite to f_t.
+        _, f_end = mode_vector_field(system, mode, y_end, v_end, a_F)
+        mode_cone = jnp.where(f_end.tangential > 0, Mode.SLIDING_NEGATIVE, Mode.SLIDING_POSITIVE)
+        # Slip -> stick: snap the slip to exactly zero, then hypothesise rolling.
+        tangent = contact_frame(system, y_end[0])[2]
+        y_stuck = y_end.at[3].set(jnp.dot(v_end, tangent) + system.d * y_end[2])
+        mode_slip = select_mode(system, y_stuck, v_end, a_F)
+        new_mode = jnp.where(cone, mode_cone, jnp.where(slip0, mode_slip, mode)).astype(jnp.int32)
+        new_y = jnp.where(slip0, y_stuck, y_end)
+        completed = ~hit & ~failed & (t_end >= duration)
+        seg_outcome = jnp.where(
+            failed,
+            Outcome.SOLVER_FAILED,
+            jnp.where(
+                left, Outcome.LEFT_EDGE, jnp.where(sep, Outcome.SEPARATED, Outcome.COMPLETED)
+            ),
+        )
+        finished = failed | left | sep | completed
+        outcome = jnp.where(active, jnp.where(finished, seg_outcome, outcome), outcome)
+        t = jnp.where(active & ~failed, t_end, t)
+        y = jnp.where(active & ~failed, new_y, y)
+        switches = switches + jnp.where(
+            active, (cone | slip0).astype(int) + switched.astype(int), 0
+        )
+        mode = jnp.where(active, new_mode, mode)
+        done = done | stop_now | (active & finished)
+        return i + 1, t, y, mode, done, outcome, switches, out_y, out_mode, out_valid
+
+    def cond(carry):
+        i, done = carry[0], carry[4]
+        return ~done & (i < max_segments)
+
+    v_F0, a_F0 = _segment_inputs(push, 0.0)
+    valid0 = jnp.all(jnp.isfinite(state0)) & (state0[1] > system.u_lo) & (state0[1] < system.u_hi)
+    state_safe = jnp.where(
+        valid0, state0, jnp.array([0.0, 0.5 * (system.u_lo + system.u_hi), 0.0, 0.0])
+    )
+    mode0 = select_mode(system, state_safe, v_F0, a_F0)
+    slipping_rolling_only = jnp.isinf(system.contact_mu) & (
+        jnp.abs(slip_velocity(system, state_safe, v_F0)) > 1e-9 * (1.0 + jnp.linalg.norm(v_F0))
+    )
+    outcome0 = jnp.where(
+        ~valid0,
+        Outcome.INVALID_INITIAL,
+        jnp.where(slipping_rolling_only, Outcome.INCONSISTENT, Outcome.COMPLETED),
+    )
+    done0 = outcome0 != Outcome.COMPLETED
+    carry = (
+        0,
+        jnp.asarray(0.0),
+        state_safe,
+        mode0,
+        done0,
+        outcome0.astype(jnp.int32),
+        0,
+        jnp.broadcast_to(state_safe, (num_samples, 4)),
+        jnp.full((num_samples,), mode0, dtype=jnp.int32),
+        jnp.zeros((num_samples,), dtype=bool),
+    )
+    if isinstance(adjoint, diffrax.ForwardMode):
+        final = jax.lax.while_loop(cond, body, carry)
+    else:
+        # Reverse mode needs a loop with a static bound (jax.lax.while_loop has none).
+        final = eqx.internal.while_loop(
+            cond, body, carry, max_steps=max_segments, kind="checkpointed"
+        )
+    _, t_end, y_end, mode_end, done, outcome, switches, out_y, out_mode, out_valid = final
+    outcome = jnp.where(done, outcome, Outcome.TOO_MANY_SWITCHES)
+    # Samples past the end hold the final state.
+    out_y = jnp.where(out_valid[:, None], out_y, y_end)
+    out_mode = jnp.where(out_valid, out_mode, mode_end)
+    # Derived columns: world pose and contact force at each sample.
+    p_F, v_F, a_F = jax.vmap(finger_motion, in_axes=(None, 0))(push, jnp.minimum(ts, t_end))
+    pose = jax.vmap(world_pose, in_axes=(None, 0, 0))(system, out_y, p_F)
+    _, force = jax.vmap(mode_vector_field, in_axes=(None, 0, 0, 0, 0))(
+        system, out_mode, out_y, v_F, a_F
+    )
+    return Trajectory(
+        t=ts,
+        s=out_y[:, 0],
+        u=out_y[:, 1],
+        omega=out_y[:, 2],
+        v_T=out_y[:, 3],
+        x=pose[:, 0],
+        y=pose[:, 1],
+        theta=pose[:, 2],
+        f_n=system.mass * force.normal,
+        f_t=system.mass * force.tangential,
+        mode=out_mode,
+        valid=out_valid,
+        outcome=outcome.astype(jnp.int32),
+        end_time=t_end,
+        final_state=y_end,
+        num_switches=jnp.asarray(switches),
+    )
