@@ -25,7 +25,7 @@ import numpy as np
 
 from ._types import Array
 
-__all__ = ["Finger", "Polygon"]
+__all__ = ["Finger", "Polygon", "world_vertices"]
 
 
 def _rot90(v: np.ndarray) -> np.ndarray:
@@ -210,3 +210,15 @@ class Finger(eqx.Module):
         if not np.isfinite(r) or r <= 0:
             raise ValueError(f"{where}: must be finite and > 0, got {r}")
         self.radius = jnp.asarray(r)
+
+
+def world_vertices(polygon: Polygon, pose) -> Array:
+    """Vertices `(n, 2)` (in the order given) of `polygon` placed at `pose = (x, y, θ)`.
+
+    `(x, y)` is the centroid and θ rotates the body frame to the world (see
+    `pushjax.world_pose`).
+    """
+    x, y, theta = pose[0], pose[1], pose[2]
+    c, s = jnp.cos(theta), jnp.sin(theta)
+    rot = jnp.array([[c, -s], [s, c]])
+    return jnp.stack([x, y]) + polygon.vertices @ rot.T

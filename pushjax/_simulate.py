@@ -71,8 +71,11 @@ class Trajectory(eqx.Module):
 
     Columns follow `TRAJECTORY_COLUMNS`: `t, s, u, omega, v_T` (the reduced state),
     `x, y, theta` (world pose, see `pushjax.world_pose`), `f_n, f_t` (contact force on
-    the object along `n` and `T`, in dyn) and `mode` (`pushjax.Mode`). Samples after
-    the push ended (`t > end_time`) have `valid = False` and hold the final values.
+    the object along `n` and `T`, in dyn) and `mode` (`pushjax.Mode`). `t` is the
+    sample grid `linspace(0, duration, N)`, except that a push that ended early
+    (an event) gets one extra valid sample exactly at `end_time`, in place of the
+    first grid point after it. Later samples have `valid = False` and hold the final
+    values (finite, never NaN).
 
     `outcome` is an `Outcome` integer, `end_time` the time the push ended (the event
     time, or the duration), `final_state` the state then, and `num_switches` the
@@ -364,9 +367,15 @@ def simulate(
         )
     _, t_end, y_end, mode_end, done, outcome, switches, out_y, out_mode, out_valid = final
     outcome = jnp.where(done, outcome, Outcome.TOO_MANY_SWITCHES)
-    # Samples past the end hold the final state.
-    out_y = jnp.where(out_valid[:, None], out_y, y_end)
-    out_mode = jnp.where(out_valid, out_mode, mode_end)
+    # A push that ended early gets one more sample, exactly at its end time, so the
+    # trajectory shows where it stopped; samples past it hold the final state.
+    first_invalid = jnp.sum(out_valid)
+    add_end = (outcome != Outcome.COMPLETED) & (outcome != Outcome.INVALID_INITIAL)
+    end_row = add_end & (jnp.arange(num_samples) == first_invalid)
+    ts = jnp.where(end_row, t_end, ts)
+    out_valid = out_valid | end_row
+    out_y = jnp.where(out_valid[:, None] & ~end_row[:, None], out_y, y_end)
+    out_mode = jnp.where(out_valid & ~end_row, out_mode, mode_end)
     # Derived columns: world pose and contact force at each sample.
     p_F, v_F, a_F = jax.vmap(finger_motion, in_axes=(None, 0))(push, jnp.minimum(ts, t_end))
     pose = jax.vmap(world_pose, in_axes=(None, 0, 0))(system, out_y, p_F)
