@@ -12,8 +12,8 @@ exactly on every jump), at the end of the push, or at the first event:
   zero slip (rolling if its force is inside the cone, else sliding the other way).
 
 All event conditions are folded into one scalar "violation" (the largest of the
-active ones, each negative while the model holds), located to ~1e-12 s by Newton's
-method on diffrax's dense output. At each segment start the current mode is checked
+active ones, each negative while the model holds), located to ~1e-13 s by bisection on
+diffrax's dense output. At each segment start the current mode is checked
 again against the new acceleration: rolling whose force leaves the cone slides, and
 `f_n < 0` is a separation at that instant.
 
@@ -162,10 +162,21 @@ def initial_state(
     return jnp.array([r * phi, u0, omega, v_T])
 
 
-def _segment_inputs(push: Push, t):
-    """Finger velocity at `t` and the acceleration held over the segment starting at `t`."""
-    _, v_F, a_F = finger_motion(push, t)
+def _segment_inputs(push: Push, t, t_stop):
+    """Finger velocity at `t`, and the acceleration held over the segment `[t, t_stop]`.
+
+    The acceleration is read at the segment's midpoint, so a segment start that lands
+    a rounding error before a jump still gets the acceleration after it.
+    """
+    _, v_F, _ = finger_motion(push, t)
+    _, _, a_F = finger_motion(push, 0.5 * (t + t_stop))
     return v_F, a_F
+
+
+def _segment_end(jumps, t, duration):
+    """The next acceleration jump after `t` (beyond rounding), or the push's end."""
+    later = jumps > t + 1e-12 * (1.0 + jnp.abs(t))
+    return jnp.minimum(jnp.min(jnp.where(later, jumps, jnp.inf)), duration)
 
 
 def _violations(system: PushSystem, mode, y, v_F, a_F):
@@ -234,12 +245,15 @@ def simulate(
         return jnp.max(_violations(system, mode, y, v_seg + a_seg * (t - t_seg), a_seg))
 
     term = diffrax.ODETerm(field)
-    event = diffrax.Event(event_fn, root_finder=optx.Newton(rtol=1e-13, atol=1e-13), direction=True)
+    # Bisection on the bracketing step is slower than Newton but cannot fail: the folded
+    # violation is only piecewise smooth, where Newton may stall at round-off.
+    event = diffrax.Event(
+        event_fn, root_finder=optx.Bisection(rtol=1e-14, atol=1e-13), direction=True
+    )
     controller = diffrax.PIDController(rtol=rtol, atol=atol)
 
-    def start_segment(t, y, mode):
-        """Re-check the mode against the acceleration of the segment that starts at t."""
-        v_F, a_F = _segment_inputs(push, t)
+    def start_segment(y, mode, v_F, a_F):
+        """Re-check the mode against the acceleration of the segment that starts now."""
         _, force = mode_vector_field(system, mode, y, v_F, a_F)
         mu_c = system.contact_mu
         off_cone = (mode == Mode.ROLLING) & (jnp.abs(force.tangential) > mu_c * force.normal)
@@ -252,20 +266,19 @@ def simulate(
 
     def body(carry):
         i, t, y, mode, done, outcome, switches, out_y, out_mode, out_valid = carry
-        mode, separated, inconsistent, switched = start_segment(t, y, mode)
+        t_stop = _segment_end(jumps, t, duration)
+        v_F, a_F = _segment_inputs(push, t, t_stop)
+        mode, separated, inconsistent, switched = start_segment(y, mode, v_F, a_F)
         stop_now = separated | inconsistent
         outcome = jnp.where(
             stop_now, jnp.where(separated, Outcome.SEPARATED, Outcome.INCONSISTENT), outcome
         )
         active = ~done & ~stop_now
-        next_jump = jnp.min(jnp.where(jumps > t * (1 + 1e-13) + 1e-13, jumps, jnp.inf))
-        t_stop = jnp.minimum(next_jump, duration)
         # Finished lanes of a vmapped batch still run the (selected-away) body: give
         # them a trivial, well-posed step so they cannot slow or poison the batch.
         t_stop = jnp.where(active, t_stop, t + 1e-9)
         y_safe = jnp.where(active, y, jnp.array([0.0, 0.5 * (system.u_lo + system.u_hi), 0.0, 0.0]))
         mode_safe = jnp.where(active, mode, Mode.FRICTIONLESS)
-        v_F, a_F = _segment_inputs(push, t)
         sol = diffrax.diffeqsolve(
             term,
             solver,
@@ -281,9 +294,9 @@ def simulate(
             throw=False,
             **({} if adjoint is None else {"adjoint": adjoint}),
         )
-        t_end = sol.ts[-1]
-        y_end = sol.ys[-1]
         hit = sol.result == diffrax.RESULTS.event_occurred
+        t_end = jnp.where(hit, sol.ts[-1], t_stop)
+        y_end = sol.ys[-1]
         failed = ~((sol.result == diffrax.RESULTS.successful) | hit) | ~jnp.all(jnp.isfinite(y_end))
         failed = failed | ~jnp.isfinite(t_end)
         # Samples inside this segment, from the dense output.
@@ -331,7 +344,7 @@ def simulate(
         i, done = carry[0], carry[4]
         return ~done & (i < max_segments)
 
-    v_F0, a_F0 = _segment_inputs(push, 0.0)
+    v_F0, a_F0 = _segment_inputs(push, 0.0, _segment_end(jumps, 0.0, duration))
     valid0 = jnp.all(jnp.isfinite(state0)) & (state0[1] > system.u_lo) & (state0[1] < system.u_hi)
     state_safe = jnp.where(
         valid0, state0, jnp.array([0.0, 0.5 * (system.u_lo + system.u_hi), 0.0, 0.0])
