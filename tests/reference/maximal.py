@@ -45,7 +45,7 @@ and $f_t$ along $\hat T$, applied at $p_k$.
 
 **Support friction** is dense quadrature of the definition,
 $F = -(\mu g/A)\int_B \hat v_q\,dA$, $\tau = -(\mu g/A)\int_B (q - p_c)\times\hat v_q\,dA$
-with $v_q = v + \omega J(q - p_c)$, see `support_friction_quadrature`.
+with $v_q = v + \omega J(q - p_c)$, see `SupportFriction`.
 
 **Integration.** `scipy.integrate.solve_ivp` (DOP853), one solve per segment of
 constant finger acceleration, with terminal events for the contact reaching an end
@@ -68,10 +68,11 @@ jax.config.update("jax_enable_x64", True)
 __all__ = [
     "Body",
     "MaximalResult",
+    "SupportFriction",
     "body_geometry",
     "contact_pose",
+    "initial_velocity",
     "simulate_maximal",
-    "support_friction_quadrature",
 ]
 
 
@@ -167,11 +168,24 @@ def contact_pose(body: Body, finger_radius, p_F, contact, normal_angle):
     return p_c, float(theta)
 
 
+def initial_velocity(body: Body, finger_radius, p_F, v_F, contact, normal_angle, omega, slip):
+    """Centroid velocity keeping the contact closed, with tangential slip `slip`.
+
+    The object's material point at the contact moves with the finger along `n̂`
+    (no penetration or separation) and `slip` faster along `T̂ = J n̂`:
+    `v = v_F - ω J(p_k - p_c) + slip T̂`.
+    """
+    p_c, theta = contact_pose(body, finger_radius, p_F, contact, normal_angle)
+    n = _rotation(theta) @ body.n_b
+    p_k = np.asarray(p_F, dtype=float) + finger_radius * n
+    return np.asarray(v_F, dtype=float) - omega * _perp(p_k - p_c) + slip * _perp(n)
+
+
 # ---------------------------------------------------------------------------------
 # Support friction by quadrature
 # ---------------------------------------------------------------------------------
 
-_NS = 6  # radial Gauss points of the fan from c (the exact integrand is quadratic in s)
+_NS = 4  # radial Gauss points of the fan from c (the exact integrand is quadratic in s)
 _NXI = 64  # angular Gauss points of the fan from c
 _NFAR = 24  # Gauss points per direction of the fan from the centroid
 _FAR = 3.0  # use the centroid fan when |c - p_c| exceeds this many circumradii
@@ -231,37 +245,42 @@ def _fan_about_point(ccw, o):
     return pts.reshape(-1, 2), wts.reshape(-1)
 
 
-def support_friction_quadrature(ccw_world, p_c, v, omega, mu, gravity=981.0):
-    r"""Support friction `(F, τ)` per unit mass by quadrature of its definition.
+class SupportFriction:
+    r"""Support friction of one polygon by quadrature of its definition, per unit mass.
 
-    `ccw_world`: `(n, 2)` world vertices, counter-clockwise; `p_c` the centroid, `v`
-    its velocity and `omega` the angular velocity (world frame). At each node $q$ the
-    integrand is evaluated from scratch, $v_q = v + \omega J(q - p_c)$,
-    $\hat v_q = v_q/|v_q|$, and summed: $F = -(\mu g/A)\sum w\,\hat v_q$,
-    $\tau = -(\mu g/A)\sum w\,(q - p_c)\times\hat v_q$.
+    `SupportFriction(ccw)(v, omega, mu, gravity)` returns `(F, τ)` for the polygon
+    with counter-clockwise body-frame vertices `ccw` (centroid at the origin), centroid
+    velocity `v` and angular velocity `omega`, all in that frame. At each node $q$ the
+    integrand is evaluated from scratch, $v_q = v + \omega J q$, $\hat v_q = v_q/|v_q|$,
+    and summed with the rule's weights $w$:
+    $F = -(\mu g/A)\sum w\,\hat v_q$, $\tau = -(\mu g/A)\sum w\,q\times\hat v_q$.
 
-    The fan is centred at the instantaneous centre $c = p_c + Jv/\omega$ (where
-    $\hat v_q$ is singular) when $c$ is within `_FAR` circumradii, and at the centroid
-    otherwise, including $\omega = 0$. At rest ($v = 0$, $\omega = 0$) it returns zero.
+    The fan is centred at the instantaneous centre $c = Jv/\omega$ (where $\hat v_q$ is
+    singular) when $c$ is within `_FAR` circumradii, and at the centroid otherwise,
+    including $\omega = 0$ (that rule is fixed, so it is built once). At rest
+    ($v = 0$, $\omega = 0$) the friction is set-valued; this returns zero.
     """
-    ccw_world = np.asarray(ccw_world, dtype=float)
-    p_c = np.asarray(p_c, dtype=float)
-    v = np.asarray(v, dtype=float)
-    if omega == 0.0 and not v.any():
-        return np.zeros(2), 0.0
-    radius = np.linalg.norm(ccw_world - p_c, axis=1).max()
-    if omega != 0.0 and np.linalg.norm(v) < _FAR * radius * abs(omega):
-        c = p_c + _perp(v) / omega
-        pts, wts = _fan_about_centre(ccw_world, c)
-    else:
-        pts, wts = _fan_about_point(ccw_world, p_c)
-    rel = pts - p_c
-    vq = v + omega * _perp(rel)
-    speed = np.linalg.norm(vq, axis=1)
-    vhat = vq / np.where(speed > 0, speed, 1.0)[:, None]
-    area = 0.5 * _cross(ccw_world, np.roll(ccw_world, -1, axis=0)).sum()
-    scale = -mu * gravity / area
-    return scale * (wts @ vhat), float(scale * (wts @ _cross(rel, vhat)))
+
+    def __init__(self, ccw):
+        self.ccw = np.asarray(ccw, dtype=float)
+        self.area = 0.5 * _cross(self.ccw, np.roll(self.ccw, -1, axis=0)).sum()
+        self.radius = np.sqrt((self.ccw**2).sum(1)).max()
+        self.far_nodes, self.far_weights = _fan_about_point(self.ccw, np.zeros(2))
+
+    def __call__(self, v, omega, mu, gravity=981.0):
+        v = np.asarray(v, dtype=float)
+        omega = float(omega)
+        if omega == 0.0 and not v.any():
+            return np.zeros(2), 0.0
+        if omega != 0.0 and np.hypot(*v) < _FAR * self.radius * abs(omega):
+            pts, wts = _fan_about_centre(self.ccw, _perp(v) / omega)
+        else:
+            pts, wts = self.far_nodes, self.far_weights
+        vq = v + omega * _perp(pts)
+        speed = np.sqrt((vq**2).sum(1))
+        vhat = vq / np.where(speed > 0, speed, 1.0)[:, None]
+        scale = -mu * gravity / self.area
+        return scale * (wts @ vhat), float(scale * (wts @ _cross(pts, vhat)))
 
 
 # ---------------------------------------------------------------------------------
@@ -279,15 +298,15 @@ def _jperp(v):
 
 
 def _finger_position(t, seg):
-    """`p_F(t)` on a segment of constant acceleration: `seg = (p0, v0, a, t0)`."""
-    p0, v0, a, t0 = seg
+    """`p_F(t)` on a segment of constant acceleration, `seg = (p0, v0, a, t0)` flat."""
+    p0, v0, a, t0 = seg[0:2], seg[2:4], seg[4:6], seg[6]
     dt = t - t0
     return p0 + v0 * dt + 0.5 * a * dt**2
 
 
 def _normal_gap(q, t, seg, geo):
     """`C(q, t)`: signed distance of the finger centre outside the edge line, minus r."""
-    edge_point, n_b, _, r = geo
+    edge_point, n_b, r = geo[0:2], geo[2:4], geo[4]
     rot = _jrot(q[2])
     rel = _finger_position(t, seg) - q[:2] - rot @ edge_point
     return -jnp.dot(rel, rot @ n_b) - r
@@ -295,7 +314,7 @@ def _normal_gap(q, t, seg, geo):
 
 def _slip(q, qd, t, seg, geo):
     """`g(q, q̇, t)`: tangential velocity of the object's contact point over the finger's."""
-    _, n_b, _, r = geo
+    n_b, r = geo[2:4], geo[4]
     n = _jrot(q[2]) @ n_b
     p_F, v_F = jax.jvp(lambda s: _finger_position(s, seg), (t,), (jnp.ones_like(t),))
     p_k = p_F + r * n
@@ -304,8 +323,13 @@ def _slip(q, qd, t, seg, geo):
 
 
 @jax.jit
-def _constraint_terms(q, qd, t, seg, geo, alpha):
-    """Rows and Baumgarte-stabilised right-hand sides of both contact constraints."""
+def _constraint_terms(args):
+    """Rows and Baumgarte-stabilised right-hand sides of both contact constraints.
+
+    `args = (q, q̇, t, seg, geo, α)` flattened (one array in and one out keeps the
+    per-call overhead small); returns `(C_q, b_C, g_q̇, b_g, C, g)` flattened.
+    """
+    q, qd, t, seg, geo, alpha = args[0:3], args[3:6], args[6], args[7:14], args[14:19], args[19]
     z = jnp.concatenate([q, t[None]])
     zd = jnp.concatenate([qd, jnp.ones(1)])
 
@@ -316,7 +340,6 @@ def _constraint_terms(q, qd, t, seg, geo, alpha):
     grad = jax.grad(gap)(z)
     hess = jax.hessian(gap)(z)
     c_dot = grad @ zd
-    row_n = grad[:3]
     rhs_n = -(zd @ hess @ zd) - 2.0 * alpha * c_dot - alpha**2 * c
 
     g = _slip(q, qd, t, seg, geo)
@@ -324,7 +347,7 @@ def _constraint_terms(q, qd, t, seg, geo, alpha):
     # ġ without its q̈ term: the derivative along (q̇, 1) in (q, t) at fixed q̇.
     _, g_dot_rest = jax.jvp(lambda q_, t_: _slip(q_, qd, t_, seg, geo), (q, t), (qd, 1.0))
     rhs_t = -g_dot_rest - alpha * g
-    return row_n, rhs_n, row_t, rhs_t, c, g
+    return jnp.concatenate([grad[:3], rhs_n[None], row_t, rhs_t[None], c[None], g[None]])
 
 
 # ---------------------------------------------------------------------------------
@@ -360,61 +383,58 @@ class MaximalResult:
 
 
 class _Model:
+    """Right-hand side of the maximal-coordinate equations in one contact mode."""
+
     def __init__(self, body, radius, support_mu, contact_mu, gravity, mode, alpha):
         self.body = body
-        self.radius = float(radius)
         self.support_mu = float(support_mu)
         self.contact_mu = float(contact_mu)
         self.gravity = float(gravity)
         self.mode = mode
-        self.alpha = float(alpha)
-        self.mass = np.array([1.0, 1.0, body.rho**2])
-        self.geo = tuple(
-            jnp.asarray(x) for x in (body.edge_point, body.n_b, body.t_b, float(radius))
-        )
+        self.friction = SupportFriction(body.ccw)
+        self.inv_mass = 1.0 / np.array([1.0, 1.0, body.rho**2])
+        self.params = np.concatenate([body.edge_point, body.n_b, [radius], [alpha]])
+        self._cache = {}
 
     def forces(self, t, y, seg):
         """`(q̈, f_n, f_t, slip, gap)` at state `y = (q, q̇)` on segment `seg`."""
+        key = (float(t), y.tobytes(), seg.tobytes())
+        if key not in self._cache:
+            if len(self._cache) > 8:
+                self._cache.clear()
+            self._cache[key] = self._forces(float(t), y, seg)
+        return self._cache[key]
+
+    def _forces(self, t, y, seg):
         q, qd = y[:3], y[3:]
+        # Support friction in the body frame, rotated to the world.
         rot = _rotation(q[2])
-        ccw_world = q[:2] + self.body.ccw @ rot.T
-        force, torque = support_friction_quadrature(
-            ccw_world, q[:2], qd[:2], qd[2], self.support_mu, self.gravity
-        )
-        f_ext = np.array([force[0], force[1], torque])
-        row_n, rhs_n, row_t, rhs_t, gap, slip = (
-            np.asarray(x)
-            for x in _constraint_terms(
-                jnp.asarray(q), jnp.asarray(qd), jnp.asarray(float(t)), seg, self.geo, self.alpha
-            )
-        )
+        force, torque = self.friction(rot.T @ qd[:2], qd[2], self.support_mu, self.gravity)
+        f_ext = np.array([*(rot @ force), torque])
+        out = np.asarray(_constraint_terms(np.concatenate([y, [t], seg, self.params])))
+        row_n, rhs_n, row_t, rhs_t, gap, slip = out[0:3], out[3], out[4:7], out[7], out[8], out[9]
         if self.mode == "rolling":
-            rows = np.stack([row_n, row_t])
+            rows = dirs = np.stack([row_n, row_t])
             rhs = np.array([rhs_n, rhs_t])
-            dirs = rows
         elif self.mode == "sliding":
-            sigma_mu = np.sign(slip) * self.contact_mu
-            rows = row_n[None]
-            rhs = np.array([rhs_n])
-            dirs = (row_n - sigma_mu * row_t)[None]
+            # Coulomb friction at the edge of the cone rides on the normal multiplier.
+            rows, rhs = row_n[None], np.array([rhs_n])
+            dirs = (row_n - np.sign(slip) * self.contact_mu * row_t)[None]
         else:
             rows, rhs, dirs = row_n[None], np.array([rhs_n]), row_n[None]
-        inv_m = 1.0 / self.mass
-        lam = np.linalg.solve((rows * inv_m) @ dirs.T, rhs - (rows * inv_m) @ f_ext)
-        qdd = inv_m * (f_ext + dirs.T @ lam)
-        f_n = lam[0]
+        lam = np.linalg.solve((rows * self.inv_mass) @ dirs.T, rhs - (rows * self.inv_mass) @ f_ext)
+        qdd = self.inv_mass * (f_ext + dirs.T @ lam)
         if self.mode == "rolling":
             f_t = lam[1]
         elif self.mode == "sliding":
             f_t = -np.sign(slip) * self.contact_mu * lam[0]
         else:
             f_t = 0.0
-        return qdd, float(f_n), float(f_t), float(slip), float(gap)
+        return qdd, float(lam[0]), float(f_t), float(slip), float(gap)
 
     def edge_coordinate(self, t, y, seg):
-        p0, v0, a, t0 = (np.asarray(x) for x in seg)
-        dt = t - t0
-        p_F = p0 + v0 * dt + 0.5 * a * dt**2
+        """`u = (p_F - p_c)·R(θ) t_b`, the contact's edge coordinate from the world pose."""
+        p_F = seg[0:2] + seg[2:4] * (t - seg[6]) + 0.5 * seg[4:6] * (t - seg[6]) ** 2
         return float((p_F - y[:2]) @ (_rotation(y[2]) @ self.body.t_b))
 
 
@@ -477,10 +497,10 @@ def simulate_maximal(
     pieces = _segments(push_position, push_velocity, accelerations, duration)
 
     p_c, theta = contact_pose(body, finger_radius, pieces[0][2], contact, normal_angle)
-    n = _rotation(theta) @ body.n_b
-    p_k = pieces[0][2] + finger_radius * n
     if velocity is None:
-        velocity = pieces[0][3] - omega * _perp(p_k - p_c) + slip * _perp(n)
+        velocity = initial_velocity(
+            body, finger_radius, push_position, push_velocity, contact, normal_angle, omega, slip
+        )
     y = np.concatenate([p_c, [theta], np.asarray(velocity, float), [omega]])
 
     t_eval = np.asarray(t_eval, dtype=float)
@@ -488,7 +508,7 @@ def simulate_maximal(
     cols.update({k: np.full(t_eval.shape, np.nan) for k in ("u", "f_n", "f_t", "slip", "gap")})
     end_time, event = duration, None
     for k, (t0, t1, p0, v0, a) in enumerate(pieces):
-        seg = tuple(jnp.asarray(x) for x in (p0, v0, a, t0))
+        seg = np.concatenate([p0, v0, a, [t0]])
 
         def rhs(t, y, seg=seg):
             return np.concatenate([y[3:], model.forces(t, y, seg)[0]])
@@ -515,29 +535,36 @@ def simulate_maximal(
         for ev in events:
             ev.terminal = True
             ev.direction = -1.0
-        sol = solve_ivp(
-            rhs, (t0, t1), y, method="DOP853", rtol=rtol, atol=atol, events=events,
-            dense_output=True,
-        )  # fmt: skip
-        if sol.status < 0:
-            raise RuntimeError(f"reference integration failed: {sol.message}")
-        t_end = sol.t[-1]
         last = k == len(pieces) - 1
         # Samples at a jump belong to the segment that starts there (right-continuous
-        # acceleration), except at the very end of the push.
-        upper = (t_eval <= t_end) if (last or sol.status == 1) else (t_eval < t_end)
-        mask = (t_eval >= t0) & upper
-        for i in np.flatnonzero(mask):
-            yi = sol.sol(t_eval[i])
-            qdd, f_n, f_t, s_i, gap = model.forces(t_eval[i], yi, seg)
+        # acceleration), except at the very end of the push. The segment's end is
+        # always requested too: it is the next segment's initial state. (Asking for
+        # these times rather than for `dense_output` builds DOP853's interpolant only
+        # on the steps that hold a sample.)
+        inside = np.flatnonzero((t_eval >= t0) & ((t_eval <= t1) if last else (t_eval < t1)))
+        times = t_eval[inside] if last and t1 in t_eval[inside] else np.append(t_eval[inside], t1)
+        sol = solve_ivp(
+            rhs,
+            (t0, t1),
+            y,
+            method="DOP853",
+            t_eval=times,
+            rtol=rtol,
+            atol=atol,
+            events=events,
+        )
+        if sol.status < 0:
+            raise RuntimeError(f"reference integration failed: {sol.message}")
+        for i, ti, yi in zip(inside, sol.t, sol.y.T):
+            qdd, f_n, f_t, s_i, gap = model.forces(ti, yi, seg)
             for name, val in zip(("x", "y", "theta", "vx", "vy", "omega"), yi):
                 cols[name][i] = val
-            cols["u"][i] = model.edge_coordinate(t_eval[i], yi, seg)
+            cols["u"][i] = model.edge_coordinate(ti, yi, seg)
             cols["f_n"][i], cols["f_t"][i], cols["slip"][i], cols["gap"][i] = f_n, f_t, s_i, gap
-        y = sol.y[:, -1]
         if sol.status == 1:
             hit = [j for j, te in enumerate(sol.t_events) if len(te)]
             end_time = float(sol.t_events[hit[0]][0])
             event = ("edge_lo", "edge_hi", "separation", "stick")[hit[0]]
             break
+        y = sol.y[:, -1]
     return MaximalResult(t=t_eval, end_time=end_time, event=event, **cols)
