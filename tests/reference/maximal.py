@@ -51,6 +51,8 @@ with $v_q = v + \omega J(q - p_c)$, see `SupportFriction`.
 constant finger acceleration, with terminal events for the contact reaching an end
 of the edge, separation ($f_n = 0$) and, when sliding, the slip reaching zero. No
 mode switching: a scenario is simulated in the one mode its `contact_mu` names.
+`simulate_maximal_switching` drives the same equations through stick ↔ slip
+switches, deciding each mode from the reference's own multipliers.
 """
 
 from __future__ import annotations
@@ -73,6 +75,9 @@ __all__ = [
     "contact_pose",
     "initial_velocity",
     "simulate_maximal",
+    "simulate_maximal_switching",
+    "Switch",
+    "SwitchingResult",
 ]
 
 
@@ -568,3 +573,272 @@ def simulate_maximal(
             break
         y = sol.y[:, -1]
     return MaximalResult(t=t_eval, end_time=end_time, event=event, **cols)
+
+
+# ---------------------------------------------------------------------------------
+# Mode switching: the reference driven piecewise through its own stick/slip decisions
+# ---------------------------------------------------------------------------------
+
+ROLLING = "rolling"
+SLIDING_POSITIVE = "sliding+"  # slip g > 0, friction -μ_c f_n along T̂
+SLIDING_NEGATIVE = "sliding-"
+
+
+class _FixedSlipModel(_Model):
+    """`_Model` in one mode of `ROLLING`, `SLIDING_POSITIVE`, `SLIDING_NEGATIVE`.
+
+    Sliding rides the friction on a *fixed* slip sign σ rather than `sign g`: a piece
+    that starts at zero slip (stick → slip, or slip → stick with the rolling force off
+    the cone) slides the way the contact force decides, before g has a sign.
+    """
+
+    def __init__(self, body, radius, support_mu, contact_mu, gravity, mode, alpha):
+        base = ROLLING if mode == ROLLING else "sliding"
+        super().__init__(body, radius, support_mu, contact_mu, gravity, base, alpha)
+        self.sigma = {ROLLING: 0.0, SLIDING_POSITIVE: 1.0, SLIDING_NEGATIVE: -1.0}[mode]
+
+    def _forces(self, t, y, seg):
+        if self.mode == ROLLING:
+            return super()._forces(t, y, seg)
+        q, qd = y[:3], y[3:]
+        rot = _rotation(q[2])
+        force, torque = self.friction(rot.T @ qd[:2], qd[2], self.support_mu, self.gravity)
+        f_ext = np.array([*(rot @ force), torque])
+        out = np.asarray(_constraint_terms(np.concatenate([y, [t], seg, self.params])))
+        row_n, rhs_n, row_t, gap, slip = out[0:3], out[3], out[4:7], out[8], out[9]
+        direction = row_n - self.sigma * self.contact_mu * row_t
+        lam = (rhs_n - (row_n * self.inv_mass) @ f_ext) / ((row_n * self.inv_mass) @ direction)
+        qdd = self.inv_mass * (f_ext + direction * lam)
+        return qdd, float(lam), float(-self.sigma * self.contact_mu * lam), float(slip), float(gap)
+
+
+@dataclasses.dataclass
+class Switch:
+    """A contact-mode switch of the reference at `time`, from `before` to `after`.
+
+    `reason` is `"slip_zero"` (the slip reached 0 while sliding), `"cone"` (the rolling
+    force reached the friction cone) or `"jump"` (the rolling force left the cone at a
+    jump of the finger acceleration). `rolling_ratio` is `|f_t| / f_n` of the rolling
+    multipliers at the switch (with the new acceleration, for a jump): at most `μ_c`
+    where the contact rolls on, above it where it slides.
+    """
+
+    time: float
+    before: str
+    after: str
+    reason: str
+    rolling_ratio: float
+
+
+@dataclasses.dataclass
+class SwitchingResult(MaximalResult):
+    """`MaximalResult` plus the mode at each sample and the switches, in time order.
+
+    `state(t)` is the reference state `(x, y, θ, vx, vy, ω)` at any `t` in
+    `[0, end_time]`, from the integrator's dense output (for times just either side of
+    a switch, it is the mode that holds there).
+    """
+
+    mode: np.ndarray
+    switches: list
+    pieces: list  # (t0, t1, mode, OdeSolution)
+
+    def state(self, t):
+        for t0, t1, _, sol in self.pieces:
+            if t0 <= t <= t1:
+                return sol(t)
+        raise ValueError(f"t = {t} is outside the simulated [0, {self.end_time}]")
+
+
+def _zero_slip_mode(rolling: _FixedSlipModel, t, y, seg):
+    """At zero slip: rolling if its multipliers are inside the cone, else slide.
+
+    The slide is the one whose friction, at the cone limit, pushes the way rolling
+    needed: `σ = -sign f_t`. Returns `(mode, |f_t| / f_n)`.
+    """
+    _, f_n, f_t, _, _ = rolling.forces(t, y, seg)
+    ratio = abs(f_t) / f_n
+    if abs(f_t) <= rolling.contact_mu * f_n:
+        return ROLLING, ratio
+    return (SLIDING_NEGATIVE if f_t > 0 else SLIDING_POSITIVE), ratio
+
+
+def simulate_maximal_switching(
+    vertices,
+    edge,
+    finger_radius,
+    support_mu,
+    contact_mu,
+    push_velocity,
+    accelerations=(),
+    push_position=(0.0, 0.0),
+    *,
+    contact,
+    normal_angle,
+    velocity=None,
+    omega=0.0,
+    slip=0.0,
+    t_eval,
+    duration,
+    gravity=981.0,
+    rtol=1e-12,
+    atol=1e-12,
+    alpha=10.0,
+    slip_tol=1e-9,
+    max_switches=16,
+) -> SwitchingResult:
+    """`simulate_maximal` with finite contact friction `contact_mu`, switching modes.
+
+    The reference decides every mode from its own multipliers:
+
+    - at the start, sliding with the sign of the slip g if `|g| > slip_tol`, else the
+      zero-slip rule below;
+    - rolling ends when `|f_t|` of its multipliers reaches `μ_c f_n` (event
+      `±f_t - μ_c f_n = 0`); it continues sliding with `σ = -sign f_t`;
+    - sliding with slip sign σ ends when `σ g` reaches 0; at that state the rolling
+      multipliers are computed, and the contact rolls if `|f_t| ≤ μ_c f_n`, else slides
+      with `σ = -sign f_t` (the other way);
+    - at each jump of the finger acceleration, rolling is checked again against the new
+      acceleration, and slides (as above) if its force is off the cone.
+
+    Leaving the edge and separation end the simulation as in `simulate_maximal`. Each
+    piece of constant mode and acceleration is one DOP853 solve with dense output.
+    """
+    mu = float(contact_mu)
+    if not (np.isfinite(mu) and mu > 0):
+        raise ValueError("simulate_maximal_switching needs a finite contact_mu > 0")
+    body = body_geometry(vertices, edge)
+    models = {
+        m: _FixedSlipModel(body, finger_radius, support_mu, mu, gravity, m, alpha)
+        for m in (ROLLING, SLIDING_POSITIVE, SLIDING_NEGATIVE)
+    }
+    segments = _segments(push_position, push_velocity, accelerations, duration)
+
+    p_c, theta = contact_pose(body, finger_radius, segments[0][2], contact, normal_angle)
+    if velocity is None:
+        velocity = initial_velocity(
+            body, finger_radius, push_position, push_velocity, contact, normal_angle, omega, slip
+        )
+    y = np.concatenate([p_c, [theta], np.asarray(velocity, float), [omega]])
+    seg0 = np.concatenate([segments[0][2], segments[0][3], segments[0][4], [0.0]])
+    g0 = models[ROLLING].forces(0.0, y, seg0)[3]
+    if abs(g0) > slip_tol * (1.0 + np.hypot(*push_velocity)):
+        mode = SLIDING_POSITIVE if g0 > 0 else SLIDING_NEGATIVE
+    else:
+        mode = _zero_slip_mode(models[ROLLING], 0.0, y, seg0)[0]
+
+    t_eval = np.asarray(t_eval, dtype=float)
+    names = ("x", "y", "theta", "vx", "vy", "omega", "u", "f_n", "f_t", "slip", "gap")
+    cols = {k: np.full(t_eval.shape, np.nan) for k in names}
+    modes = np.full(t_eval.shape, "", dtype=object)
+    switches, pieces = [], []
+    end_time, event = duration, None
+    for k, (t0, t1, p0, v0, a) in enumerate(segments):
+        seg = np.concatenate([p0, v0, a, [t0]])
+        if k > 0 and mode == ROLLING:
+            after, ratio = _zero_slip_mode(models[ROLLING], t0, y, seg)
+            if after != ROLLING:
+                switches.append(Switch(t0, mode, after, "jump", ratio))
+                mode = after
+        if models[mode].forces(t0, y, seg)[1] < 0:
+            end_time, event = t0, "separation"
+            break
+        t = t0
+        while t < t1 and event is None:
+            if len(switches) > max_switches:
+                raise RuntimeError("reference: too many mode switches")
+            model = models[mode]
+
+            def rhs(t, y, seg=seg, model=model):
+                return np.concatenate([y[3:], model.forces(t, y, seg)[0]])
+
+            def edge_lo(t, y, seg=seg, model=model):
+                return model.edge_coordinate(t, y, seg) - body.u_lo
+
+            def edge_hi(t, y, seg=seg, model=model):
+                return body.u_hi - model.edge_coordinate(t, y, seg)
+
+            def separation(t, y, seg=seg, model=model):
+                return model.forces(t, y, seg)[1]
+
+            events = [edge_lo, edge_hi, separation]
+            for ev in events:
+                ev.direction = -1.0
+            if mode == ROLLING:
+
+                def cone_pos(t, y, seg=seg, model=model):
+                    _, f_n, f_t, _, _ = model.forces(t, y, seg)
+                    return f_t - mu * f_n
+
+                def cone_neg(t, y, seg=seg, model=model):
+                    _, f_n, f_t, _, _ = model.forces(t, y, seg)
+                    return -f_t - mu * f_n
+
+                cone_pos.direction = cone_neg.direction = 1.0
+                events += [cone_pos, cone_neg]
+            else:
+
+                def slip_zero(t, y, seg=seg, model=model):
+                    return model.sigma * model.forces(t, y, seg)[3]
+
+                slip_zero.direction = -1.0
+                events.append(slip_zero)
+            for ev in events:
+                ev.terminal = True
+            sol = solve_ivp(
+                rhs,
+                (t, t1),
+                y,
+                method="DOP853",
+                rtol=rtol,
+                atol=atol,
+                events=events,
+                dense_output=True,
+            )
+            if sol.status < 0:
+                raise RuntimeError(f"reference integration failed: {sol.message}")
+            t_end = sol.t[-1]
+            hit = [j for j, te in enumerate(sol.t_events) if len(te)]
+            if sol.status == 1:
+                t_end = float(sol.t_events[hit[0]][0])
+                y_end = sol.y_events[hit[0]][0]
+            else:
+                y_end = sol.y[:, -1]
+            pieces.append((t, t_end, mode, sol.sol))
+            last = k == len(segments) - 1 and sol.status == 0
+            inside = np.flatnonzero(
+                (t_eval >= t) & ((t_eval <= t_end) if last or sol.status == 1 else (t_eval < t_end))
+            )
+            for i in inside:
+                yi = sol.sol(t_eval[i])
+                qdd, f_n, f_t, s_i, gap = model.forces(t_eval[i], yi, seg)
+                for name, val in zip(names[:6], yi):
+                    cols[name][i] = val
+                cols["u"][i] = model.edge_coordinate(t_eval[i], yi, seg)
+                cols["f_n"][i], cols["f_t"][i], cols["slip"][i], cols["gap"][i] = f_n, f_t, s_i, gap
+                modes[i] = mode
+            t, y = t_end, y_end
+            if sol.status == 1:
+                which = events[hit[0]].__name__
+                if which in ("edge_lo", "edge_hi", "separation"):
+                    end_time, event = t_end, which
+                elif which == "slip_zero":
+                    after, ratio = _zero_slip_mode(models[ROLLING], t, y, seg)
+                    switches.append(Switch(t, mode, after, "slip_zero", ratio))
+                    mode = after
+                else:
+                    _, f_n, f_t, _, _ = model.forces(t, y, seg)
+                    after = SLIDING_NEGATIVE if which == "cone_pos" else SLIDING_POSITIVE
+                    switches.append(Switch(t, mode, after, "cone", abs(f_t) / f_n))
+                    mode = after
+        if event is not None:
+            break
+    return SwitchingResult(
+        t=t_eval,
+        end_time=end_time,
+        event=event,
+        mode=modes,
+        switches=switches,
+        pieces=pieces,
+        **cols,
+    )
