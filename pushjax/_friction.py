@@ -66,7 +66,7 @@ def _g_and_h(ccw_vertices: Array, c: Array) -> tuple[Array, Array]:
         G += [h² asinh(τ/|h|) ê + h R t]_a^b / 2
 
     (polar integration about `c`, `τ = |h| tan θ`). An edge whose line passes through
-    `c` (h = 0) contributes nothing.
+    `c` (h = 0) contributes nothing, but its terms' derivatives in `c` do not vanish.
     """
     a = ccw_vertices - c
     b = jnp.roll(ccw_vertices, -1, axis=0) - c
@@ -76,7 +76,9 @@ def _g_and_h(ccw_vertices: Array, c: Array) -> tuple[Array, Array]:
     h = _cross(a, b) / length
     e_hat = jnp.stack([t[:, 1], -t[:, 0]], axis=-1)
     degenerate = jnp.abs(h) <= 1e-14 * length
-    # asinh(τ/|h|) is inf/NaN for h = 0; the edge's true contribution is zero there.
+    # asinh(τ/|h|) is inf/NaN for h = 0. Every term carrying it has a factor h² or h³,
+    # so value and h-derivative of those terms vanish there: zero the asinh only. The
+    # h τ R and h R t terms stay, as their h-derivatives (τ R, R t) do not vanish.
     abs_h = jnp.where(degenerate, 1.0, jnp.abs(h))
 
     def bracket(p):
@@ -85,16 +87,14 @@ def _g_and_h(ccw_vertices: Array, c: Array) -> tuple[Array, Array]:
         r2 = jnp.sum(p * p, axis=-1)
         r_safe = jnp.sqrt(jnp.where(r2 > 0, r2, 1.0))
         r = jnp.where(r2 > 0, r_safe, 0.0)
-        ash = jnp.arcsinh(tau / abs_h)
+        ash = jnp.where(degenerate, 0.0, jnp.arcsinh(tau / abs_h))
         h_term = (h * tau * r + h**3 * ash) / 6.0
         g_term = (h**2 * ash)[:, None] * e_hat + (h * r)[:, None] * t
         return h_term, g_term / 2.0
 
     hb, gb = bracket(b)
     ha, ga = bracket(a)
-    dh = jnp.where(degenerate, 0.0, hb - ha)
-    dg = jnp.where(degenerate[:, None], 0.0, gb - ga)
-    return jnp.sum(dg, axis=0), jnp.sum(dh)
+    return jnp.sum(gb - ga, axis=0), jnp.sum(hb - ha)
 
 
 def _gauss_fan_rule(ccw_vertices: Array, order: int) -> tuple[Array, Array]:

@@ -204,6 +204,8 @@ class Finger(eqx.Module):
 
     def __init__(self, radius, *, where: str = "finger.radius"):
         try:
+            if isinstance(radius, bool):
+                raise TypeError
             r = float(radius)
         except (TypeError, ValueError):
             raise ValueError(f"{where}: must be a number, got {radius!r}") from None

@@ -7,7 +7,7 @@ segment the acceleration is zero. Position, velocity and acceleration are exact
 closed forms of time, so the simulation can step exactly onto the jumps.
 
 `Push` is an immutable pytree; pushes with the same number of segments can be
-stacked (`pushjax.stack`) and vmapped.
+stacked with `pushjax.stack` and vmapped.
 """
 
 from __future__ import annotations
@@ -40,9 +40,15 @@ class Push(eqx.Module):
     def __init__(self, velocity, accelerations=(), position=(0.0, 0.0), *, where: str = "push"):
         vel = _vector(velocity, f"{where}.velocity")
         pos = _vector(position, f"{where}.position")
-        seg = (
-            np.asarray(accelerations, dtype=np.float64) if len(accelerations) else np.zeros((0, 3))
-        )
+        try:
+            seg = np.asarray(accelerations, dtype=np.float64)
+        except (TypeError, ValueError):
+            raise ValueError(
+                f"{where}.acceleration: must be a list of [duration, ax, ay] rows of numbers, "
+                f"got {accelerations!r}"
+            ) from None
+        if seg.size == 0:
+            seg = np.zeros((0, 3))
         if seg.ndim != 2 or seg.shape[1] != 3:
             raise ValueError(
                 f"{where}.acceleration: must be a list of [duration, ax, ay] rows, "
@@ -89,7 +95,9 @@ def finger_motion(push: Push, t: ScalarLike) -> tuple[Array, Array, Array]:
     """
     t = jnp.asarray(t, dtype=float)
     ends = jump_times(push)
-    starts = ends - push.durations
+    # Not `ends - durations`: that rounds (0.2 + 0.4 - 0.4 != 0.2) and would break
+    # right-continuity at the jumps.
+    starts = jnp.concatenate([jnp.zeros((1,)), ends[:-1]])
     tau = jnp.clip(t - starts, 0.0, push.durations)
     after = jnp.maximum(t - ends, 0.0)
     vel = push.velocity + jnp.sum(push.accelerations * tau[:, None], axis=0)

@@ -31,6 +31,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import optimistix as optx
+from optimistix._solver.bisection import _BisectionState
 
 from ._dynamics import (
     Mode,
@@ -60,6 +61,7 @@ class Outcome(enum.IntEnum):
     TOO_MANY_SWITCHES = 4  # more mode switches than `max_switches` (chattering)
     INCONSISTENT = 5  # no consistent contact mode (Painlevé sliding, or slip when rolling only)
     INVALID_INITIAL = 6  # initial state non-finite or contact not inside the edge
+    AT_REST = 7  # the object came to rest on the table (static friction: outside the model)
 
     @property
     def label(self) -> str:
@@ -162,6 +164,34 @@ def initial_state(
     return jnp.array([r * phi, u0, omega, v_T])
 
 
+class _EventBisection(optx.Bisection):
+    """Bisection on diffrax's event bracket that never raises and stops on the bracket.
+
+    diffrax root-finds on every lane of a vmapped batch once any lane has an event;
+    lanes without one give a decreasing function whose root is the step end.
+    `optx.Bisection(flip="detect")` raises for a bracket without a sign change, and
+    its stopping test also asks `|f| < atol`, which round-off can forbid for forces of
+    a few hundred cm/s². Here the direction is detected per lane and the iteration
+    stops once the bracket is shorter than `atol + rtol |t|`.
+    """
+
+    def init(self, fn, y, args, options, f_struct, aux_struct, tags):
+        lower = jnp.asarray(options["lower"], f_struct.dtype)
+        upper = jnp.asarray(options["upper"], f_struct.dtype)
+        lower_val, _ = fn(lower, args)
+        upper_val, _ = fn(upper, args)
+        return _BisectionState(
+            lower=lower,
+            upper=upper,
+            flip=lower_val > upper_val,
+            error=jnp.array(jnp.inf, f_struct.dtype),
+        )
+
+    def terminate(self, fn, y, args, options, state, tags):
+        scale = self.atol + self.rtol * jnp.abs(y)
+        return jnp.abs(state.lower - state.upper) < scale, optx.RESULTS.successful
+
+
 def _segment_inputs(push: Push, t, t_stop):
     """Finger velocity at `t`, and the acceleration held over the segment `[t, t_stop]`.
 
@@ -175,6 +205,8 @@ def _segment_inputs(push: Push, t, t_stop):
 
 def _segment_end(jumps, t, duration):
     """The next acceleration jump after `t` (beyond rounding), or the push's end."""
+    if jumps.shape[0] == 0:
+        return jnp.asarray(duration, dtype=float)
     later = jumps > t + 1e-12 * (1.0 + jnp.abs(t))
     return jnp.minimum(jnp.min(jnp.where(later, jumps, jnp.inf)), duration)
 
@@ -193,13 +225,24 @@ def _violations(system: PushSystem, mode, y, v_F, a_F):
         -1.0,
     )
     slip = jnp.where(sliding, -sigma * slip_velocity(system, y, v_F), -1.0)
-    return jnp.stack([system.u_lo - y[1], y[1] - system.u_hi, -force.normal, cone, slip])
+    # The object coming to rest on the table: kinetic support friction (the model)
+    # ends and static friction (outside it) begins. Speed of the fastest point, roughly.
+    _, n, tangent = contact_frame(system, y[0])
+    v_n = jnp.dot(v_F, n) - y[1] * y[2]
+    speed2 = y[3] ** 2 + v_n**2
+    # sqrt has an infinite derivative at 0; the event sits well above it.
+    speed = jnp.sqrt(jnp.where(speed2 > 0, speed2, 1.0)) * (speed2 > 0)
+    rest = REST_SPEED - (speed + system.polygon.circumradius * jnp.abs(y[2]))
+    return jnp.stack([system.u_lo - y[1], y[1] - system.u_hi, -force.normal, cone, slip, rest])
 
 
-_EDGE_LO, _EDGE_HI, _SEPARATION, _CONE, _SLIP = range(5)
+_EDGE_LO, _EDGE_HI, _SEPARATION, _CONE, _SLIP, _REST = range(6)
+
+#: Object speed (cm/s, centroid speed + circumradius · |ω|) below which the push is
+#: reported as `AT_REST`: the object has stopped sliding on the table.
+REST_SPEED = 1e-6
 
 
-@eqx.filter_jit
 def simulate(
     system: PushSystem,
     push: Push,
@@ -229,9 +272,29 @@ def simulate(
     is cheaper for a few parameters. Gradients flow through event times (diffrax
     differentiates the root find implicitly).
     """
+    # Arrays, so that new values of a Python float duration do not recompile
+    # (eqx.filter_jit treats Python scalars as static).
+    return _simulate(
+        system,
+        push,
+        jnp.asarray(state0, dtype=float),
+        jnp.asarray(duration, dtype=float),
+        num_samples=num_samples,
+        rtol=rtol,
+        atol=atol,
+        max_steps=max_steps,
+        max_switches=max_switches,
+        solver=solver,
+        adjoint=adjoint,
+    )
+
+
+@eqx.filter_jit
+def _simulate(
+    system, push, state0, duration, *, num_samples, rtol, atol, max_steps, max_switches,
+    solver, adjoint,
+):
     solver = diffrax.Tsit5() if solver is None else solver
-    duration = jnp.asarray(duration, dtype=float)
-    state0 = jnp.asarray(state0, dtype=float)
     ts = jnp.linspace(0.0, duration, num_samples)
     jumps = jump_times(push)
     max_segments = max_switches + jumps.shape[0] + 1
@@ -248,7 +311,7 @@ def simulate(
     # Bisection on the bracketing step is slower than Newton but cannot fail: the folded
     # violation is only piecewise smooth, where Newton may stall at round-off.
     event = diffrax.Event(
-        event_fn, root_finder=optx.Bisection(rtol=1e-14, atol=1e-13), direction=True
+        event_fn, root_finder=_EventBisection(rtol=1e-14, atol=1e-13), direction=True
     )
     controller = diffrax.PIDController(rtol=rtol, atol=atol)
 
@@ -298,10 +361,16 @@ def simulate(
         t_end = jnp.where(hit, sol.ts[-1], t_stop)
         y_end = sol.ys[-1]
         failed = ~((sol.result == diffrax.RESULTS.successful) | hit) | ~jnp.all(jnp.isfinite(y_end))
-        failed = failed | ~jnp.isfinite(t_end)
+        # On failure (max_steps, a stalled step) diffrax returns the time it reached;
+        # keep the samples up to there and end the push at that time.
+        t_reached = sol.ts[-1]
+        reached_ok = failed & jnp.isfinite(t_reached) & jnp.all(jnp.isfinite(y_end))
+        t_end = jnp.where(failed, jnp.where(reached_ok, t_reached, t), t_end)
+        y_end = jnp.where(failed & ~reached_ok, y, y_end)
         # Samples inside this segment, from the dense output.
-        in_seg = active & ~failed & (ts >= t) & (ts <= t_end)
-        y_samples = jax.vmap(sol.evaluate)(jnp.clip(ts, t, jnp.where(failed, t_stop, t_end)))
+        in_seg = active & (ts >= t) & (ts <= t_end) & (~failed | reached_ok)
+        y_samples = jax.vmap(sol.evaluate)(jnp.clip(ts, t, t_end))
+        y_samples = jnp.where(jnp.isfinite(y_samples), y_samples, y)
         out_y = jnp.where(in_seg[:, None], y_samples, out_y)
         out_mode = jnp.where(in_seg, mode, out_mode)
         out_valid = out_valid | in_seg
@@ -310,6 +379,7 @@ def simulate(
         which = jnp.argmax(_violations(system, mode, y_end, v_end, a_F))
         left = hit & ((which == _EDGE_LO) | (which == _EDGE_HI))
         sep = hit & (which == _SEPARATION)
+        rest = hit & (which == _REST)
         cone = hit & (which == _CONE)
         slip0 = hit & (which == _SLIP)
         # Stick -> slip: friction at the cone limit, sliding opposite to f_t.
@@ -326,13 +396,19 @@ def simulate(
             failed,
             Outcome.SOLVER_FAILED,
             jnp.where(
-                left, Outcome.LEFT_EDGE, jnp.where(sep, Outcome.SEPARATED, Outcome.COMPLETED)
+                left,
+                Outcome.LEFT_EDGE,
+                jnp.where(
+                    sep,
+                    Outcome.SEPARATED,
+                    jnp.where(rest, Outcome.AT_REST, Outcome.COMPLETED),
+                ),
             ),
         )
-        finished = failed | left | sep | completed
+        finished = failed | left | sep | rest | completed
         outcome = jnp.where(active, jnp.where(finished, seg_outcome, outcome), outcome)
-        t = jnp.where(active & ~failed, t_end, t)
-        y = jnp.where(active & ~failed, new_y, y)
+        t = jnp.where(active, t_end, t)
+        y = jnp.where(active, jnp.where(failed, y_end, new_y), y)
         switches = switches + jnp.where(
             active, (cone | slip0).astype(int) + switched.astype(int), 0
         )
