@@ -59,9 +59,15 @@ def test_good_scenario_parses_to_the_documented_state(tmp_path):
 BAD_CASES = {
     "missing key": (_edit("radius = 1.0\n", ""), "finger.radius: missing required key"),
     "missing section": (_edit("[finger]\nradius = 1.0\n", ""), "[finger]: missing section"),
-    "unknown key": (_edit("mass = 100.0", "mass = 100.0\ncolour = 3"), "object.colour: unknown key"),
+    "unknown key": (
+        _edit("mass = 100.0", "mass = 100.0\ncolour = 3"),
+        "object.colour: unknown key",
+    ),
     "unknown section": (GOOD + "\n[extra]\nx = 1\n", "[extra]: unknown section"),
-    "wrong type": (_edit("support = 0.3", 'support = "high"'), "friction.support: must be a number"),
+    "wrong type": (
+        _edit("support = 0.3", 'support = "high"'),
+        "friction.support: must be a number",
+    ),
     "wrong type edge": (_edit("contact_edge = 0", "contact_edge = 0.5"), "object.contact_edge"),
     "bad mu_c string": (_edit('contact = "inf"', 'contact = "big"'), "friction.contact"),
     "negative mu": (_edit("support = 0.3", "support = -0.3"), "friction.support: must be >= 0"),

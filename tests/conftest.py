@@ -1,0 +1,63 @@
+"""Shared test configuration and helpers.
+
+`import pushjax` switches JAX to float64 (`jax_enable_x64`), which every test needs.
+
+`jax_numpy_rank_promotion="raise"` is *not* set: the package relies on implicit rank
+promotion (e.g. `ccw_vertices - c`, shapes `(n, 2)` and `(2,)`, in
+`pushjax._friction._g_and_h`), so under the strict setting `support_friction` raises.
+"""
+
+import jax
+import numpy as np
+from hypothesis import assume
+from hypothesis import strategies as st
+
+import pushjax
+
+assert jax.config.jax_enable_x64
+
+
+def polygon_reference(vertices):
+    """Area, centroid and `rho**2` of a simple polygon, independently of pushjax.
+
+    Fan of signed triangles from vertex 0, each integrated with the edge-midpoint rule
+    (exact for polynomials of degree 2), so no shoelace formula is involved.
+    """
+    v = np.asarray(vertices, dtype=float)
+    area, first, second = 0.0, np.zeros(2), 0.0
+    for k in range(1, len(v) - 1):
+        p0, p1, p2 = v[0], v[k], v[k + 1]
+        e1, e2 = p1 - p0, p2 - p0
+        a = 0.5 * (e1[0] * e2[1] - e1[1] * e2[0])
+        mids = np.array([(p0 + p1) / 2, (p1 + p2) / 2, (p2 + p0) / 2])
+        area += a
+        first += a * mids.mean(axis=0)
+        second += a * np.mean(np.sum(mids**2, axis=1))
+    centroid = first / area
+    rho2 = second / area - centroid @ centroid
+    return abs(area), centroid, rho2
+
+
+@st.composite
+def star_polygons(draw, min_vertices=3, max_vertices=9):
+    """Random simple polygons, star-shaped about a random centre, either orientation.
+
+    Sorted angles with every gap below pi - 0.1 and radii in [0.5, 2] give a simple
+    polygon (each edge sees the centre under an angle < pi); degenerate draws that
+    `pushjax.Polygon` rejects are discarded.
+    """
+    n = draw(st.integers(min_vertices, max_vertices))
+    gaps = np.array(draw(st.lists(st.floats(0.05, 1.0), min_size=n, max_size=n)))
+    gaps = 2 * np.pi * gaps / gaps.sum()
+    assume(gaps.max() < np.pi - 0.1)
+    angles = draw(st.floats(0, 2 * np.pi)) + np.cumsum(gaps)
+    radii = np.array(draw(st.lists(st.floats(0.5, 2.0), min_size=n, max_size=n)))
+    centre = np.array(draw(st.tuples(st.floats(-3, 3), st.floats(-3, 3))))
+    v = centre + radii[:, None] * np.stack([np.cos(angles), np.sin(angles)], axis=-1)
+    if draw(st.booleans()):
+        v = v[::-1]
+    try:
+        polygon = pushjax.Polygon(v)
+    except ValueError:
+        assume(False)
+    return v, centre, polygon
