@@ -8,6 +8,7 @@ import jax as _jax
 
 _jax.config.update("jax_enable_x64", True)
 
+from ._batch import stack as stack
 from ._dynamics import ContactForce as ContactForce
 from ._dynamics import Mode as Mode
 from ._dynamics import contact_frame as contact_frame
@@ -23,6 +24,7 @@ from ._dynamics import world_pose as world_pose
 from ._friction import support_friction as support_friction
 from ._geometry import Finger as Finger
 from ._geometry import Polygon as Polygon
+from ._geometry import world_vertices as world_vertices
 from ._push import Push as Push
 from ._push import finger_motion as finger_motion
 from ._push import jump_times as jump_times
