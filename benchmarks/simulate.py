@@ -1,0 +1,656 @@
+"""Throughput of batched `pushjax.simulate` against SciPy, at matched accuracy.
+
+The scene is paper-like (MODEL.md, "The experiments to reproduce"): a 7-gon pushed on
+edge 0 by a finger of radius 1 cm, support friction μ = 0.3, the finger at 5 cm/s
+north and accelerating at 10 cm/s² north for the first 0.5 s, for 1.5 s. The contact
+starts at rest relative to the finger, at u₀ drawn uniformly (seeded) in the middle
+half of the edge. Both frictionless (`contact_mu = 0`) and rolling (`contact_mu = inf`)
+contact are run.
+
+For each contact and each batch size N, `jax.vmap(pushjax.simulate)` runs under one
+`jax.jit`; we report the compile time and the throughput in simulated push-seconds per
+wall-second, counting only the time actually integrated (each trial up to its
+`end_time`: leaving the edge or separating ends a trial early).
+
+The reference is `_scipy_reference.py`: the same reduced equations, a NumPy port of
+pushjax's support friction, `scipy.integrate.solve_ivp` with the same terminal events
+(contact leaving the edge, separation) and the same segments. SciPy runs on a subset
+of the trials (its cost per push does not depend on N); its throughput is a rate, so
+it is comparable with pushjax's at every N.
+
+Matched accuracy: against a high-accuracy reference solve (SciPy DOP853,
+rtol = atol = 1e-13), each code's error is `max |u - u_ref|` over 301 samples of a
+few check trials (up to the earlier end time of the two) and `max |end_time - ref|`.
+For each code, the loosest tolerance on a grid whose `u` error is below
+`--target-error` is used for timing.
+
+Run `python benchmarks/simulate.py` (full sizes 1, 100, 10 000) or `--quick` for a
+smoke run; `--profile` adds measurements of what bounds pushjax's speed. Results go to
+`--out` (default `benchmarks/results/`) as `simulate.json` and `simulate.txt`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import platform
+import sys
+import time
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+import pushjax
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _scipy_reference import NumpyPushModel, dense_u  # noqa: E402
+
+VERTICES = [[0, 0], [6, 0], [7, 2.5], [5.5, 5], [2.5, 5.5], [-0.5, 4], [-1, 1.5]]
+EDGE = 0
+FINGER_RADIUS = 1.0
+SUPPORT_MU = 0.3
+FINGER_VELOCITY = (0.0, 5.0)  # cm/s, north
+FINGER_ACCELERATION = [[0.5, 0.0, 10.0]]  # 10 cm/s² north for 0.5 s
+NORMAL_ANGLE = math.pi / 2  # n points north, into the edge
+DURATION = 1.5
+MIDDLE = 0.5  # u₀ is drawn in this central fraction of the edge
+CONTACTS = {"frictionless": 0.0, "rolling": math.inf}
+# Half-decade steps, so that the chosen tolerances give errors within ~3x of each other.
+TOLERANCE_GRID = tuple(float(f"{10.0 ** (-k / 2):.0e}") for k in range(10, 23))
+REFERENCE = {"method": "DOP853", "rtol": 1e-13, "atol": 1e-13}
+NUM_SAMPLES = 16  # samples per trajectory in the timed runs
+ERROR_SAMPLES = 301  # samples per trajectory for the accuracy check
+SCIPY_METHODS = ("RK45", "DOP853")
+
+
+def clocks() -> tuple[float, float]:
+    """(wall, CPU) clocks. CPU time is all threads of this process: on a shared machine
+    it is far less sensitive to other load than wall time."""
+    return time.perf_counter(), time.process_time()
+
+
+def log(msg: str) -> None:
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    print(f"[{time.strftime('%H:%M:%S')} load {load:4.1f}] {msg}", flush=True)
+
+
+def _source_version() -> dict:
+    """The pushjax commit, whether its tree is dirty, and hashes of the modules timed."""
+    import hashlib
+    import subprocess
+
+    root = Path(pushjax.__file__).resolve().parent
+    info = {}
+    try:
+        run = dict(cwd=root, capture_output=True, text=True, timeout=10)
+        info["commit"] = subprocess.run(["git", "rev-parse", "HEAD"], **run).stdout.strip()
+        dirty = subprocess.run(["git", "status", "--porcelain", "--", "."], **run).stdout
+        info["dirty"] = bool(dirty.strip())
+    except (OSError, subprocess.SubprocessError):
+        pass
+    for name in ("_simulate.py", "_dynamics.py", "_friction.py"):
+        data = (root / name).read_bytes()
+        info[name] = hashlib.sha256(data).hexdigest()[:12]
+    return info
+
+
+def make_scene(contact_mu: float):
+    system = pushjax.PushSystem(
+        VERTICES,
+        edge=EDGE,
+        finger_radius=FINGER_RADIUS,
+        support_mu=SUPPORT_MU,
+        contact_mu=contact_mu,
+    )
+    push = pushjax.Push(FINGER_VELOCITY, FINGER_ACCELERATION)
+    return system, push
+
+
+def draw_initial_states(system, push, n: int, seed: int) -> np.ndarray:
+    """`(n, 4)` initial states, u₀ uniform in the middle part of the edge."""
+    lo, hi = float(system.u_lo), float(system.u_hi)
+    margin = 0.5 * (1.0 - MIDDLE) * (hi - lo)
+    u0 = np.random.default_rng(seed).uniform(lo + margin, hi - margin, n)
+    # With ω₀ = 0 the object moves with the finger, so only u differs between trials;
+    # build one validated state and set u (checked against initial_state on a few).
+    template = np.asarray(pushjax.initial_state(system, push, u0[0], NORMAL_ANGLE))
+    states = np.tile(template, (n, 1))
+    states[:, 1] = u0
+    for k in range(min(n, 3)):
+        check = np.asarray(pushjax.initial_state(system, push, u0[k], NORMAL_ANGLE))
+        assert np.array_equal(check, states[k])
+    return states
+
+
+def batched_simulate(system, push, *, rtol, atol, num_samples, max_steps):
+    """`jax.jit(jax.vmap(simulate))` over initial states; `rtol=None` makes tol traced."""
+    if rtol is None:
+
+        def one(x0, tol):
+            return pushjax.simulate(
+                system,
+                push,
+                x0,
+                DURATION,
+                num_samples=num_samples,
+                rtol=tol,
+                atol=tol,
+                max_steps=max_steps,
+            )
+
+        return jax.jit(jax.vmap(one, in_axes=(0, None)))
+
+    def one(x0):
+        return pushjax.simulate(
+            system,
+            push,
+            x0,
+            DURATION,
+            num_samples=num_samples,
+            rtol=rtol,
+            atol=atol,
+            max_steps=max_steps,
+        )
+
+    return jax.jit(jax.vmap(one))
+
+
+def u_error(ts, u, valid, end_time, ref):
+    """`max |u - u_ref|` over the samples before both trajectories ended."""
+    mask = valid & (ts <= min(end_time, ref.end_time))
+    return float(np.max(np.abs(u[mask] - dense_u(ref, ts[mask])))) if mask.any() else 0.0
+
+
+# ----------------------------------------------------------------------------- accuracy
+def match_accuracy(name, system, push, states, args):
+    """Errors of both codes on a tolerance grid; pick each one's tolerance for timing."""
+    ts = np.linspace(0.0, DURATION, ERROR_SAMPLES)
+    model = NumpyPushModel(system, push)
+    log(f"{name}: high-accuracy reference ({REFERENCE}) for {len(states)} check trials")
+    refs = [
+        model.simulate(
+            x0,
+            DURATION,
+            ts,
+            rtol=REFERENCE["rtol"],
+            atol=REFERENCE["atol"],
+            method=REFERENCE["method"],
+            dense=True,
+        )
+        for x0 in states
+    ]
+    log(f"{name}: compiling pushjax for the accuracy sweep (traced tolerance)")
+    fn = batched_simulate(
+        system, push, rtol=None, atol=None, num_samples=ERROR_SAMPLES, max_steps=4096
+    )
+    x0 = jnp.asarray(states)
+    compiled = fn.lower(x0, 1e-8).compile()
+    grid = [*TOLERANCE_GRID, 1e-12]
+    rows = {"pushjax": {}, **{m: {} for m in args.scipy_methods}}
+    for tol in grid:
+        traj = jax.tree.map(np.asarray, compiled(x0, tol))
+        errs = [
+            u_error(ts, traj.u[k], traj.valid[k], float(traj.end_time[k]), ref)
+            for k, ref in enumerate(refs)
+        ]
+        rows["pushjax"][tol] = {
+            "u_error": max(errs),
+            "end_time_error": float(np.max(np.abs(traj.end_time - [r.end_time for r in refs]))),
+            "outcomes_match": bool(np.all(traj.outcome == [r.outcome for r in refs])),
+        }
+    for method in args.scipy_methods:
+        for tol in grid[:-1]:
+            errs, end_errs, same = [], [], True
+            for x0_k, ref in zip(states, refs):
+                res = model.simulate(x0_k, DURATION, ts, rtol=tol, atol=tol, method=method)
+                valid = np.isin(ts, res.t)
+                u = np.zeros_like(ts)
+                u[valid] = res.u
+                errs.append(u_error(ts, u, valid, res.end_time, ref))
+                end_errs.append(abs(res.end_time - ref.end_time))
+                same &= res.outcome == ref.outcome
+            rows[method][tol] = {
+                "u_error": max(errs),
+                "end_time_error": max(end_errs),
+                "outcomes_match": bool(same),
+            }
+    chosen = {}
+    for code, row in rows.items():
+        ok = [t for t in TOLERANCE_GRID if row[t]["u_error"] <= args.target_error]
+        chosen[code] = max(ok) if ok else min(TOLERANCE_GRID)
+    agreement = rows["pushjax"][1e-12]
+    log(
+        f"{name}: model agreement, pushjax at tol 1e-12 vs reference: "
+        f"max|du| = {agreement['u_error']:.2e} cm, "
+        f"max|d end_time| = {agreement['end_time_error']:.2e} s, "
+        f"outcomes match: {agreement['outcomes_match']}"
+    )
+    for code, tol in chosen.items():
+        r = rows[code][tol]
+        log(
+            f"{name}: {code:8s} tol {tol:.0e}: max|du| = {r['u_error']:.2e} cm, "
+            f"max|d end_time| = {r['end_time_error']:.2e} s"
+        )
+    return {
+        "check_trials": len(states),
+        "outcomes": [int(r.outcome) for r in refs],
+        "grid": {code: {f"{t:.0e}": v for t, v in row.items()} for code, row in rows.items()},
+        "chosen_tolerance": chosen,
+        "errors_at_chosen": {code: rows[code][tol] for code, tol in chosen.items()},
+        "agreement_at_1e-12": agreement,
+    }
+
+
+# ------------------------------------------------------------------------------ timing
+def time_pushjax(name, system, push, states, tol, args):
+    x0 = jnp.asarray(states)
+    n = len(states)
+    fn = batched_simulate(
+        system, push, rtol=tol, atol=tol, num_samples=NUM_SAMPLES, max_steps=args.max_steps
+    )
+    log(f"{name}: pushjax N={n}: compiling")
+    t0 = time.perf_counter()
+    compiled = fn.lower(x0).compile()
+    compile_s = time.perf_counter() - t0
+    temp = compiled.memory_analysis().temp_size_in_bytes
+    log(f"{name}: pushjax N={n}: compiled in {compile_s:.1f} s, {temp / 1e9:.2f} GB temporaries")
+    repeats = args.repeats if n <= 1000 else 1
+    runs = []
+    for k in range(repeats):
+        w0, c0 = clocks()
+        traj = jax.block_until_ready(compiled(x0))
+        w1, c1 = clocks()
+        runs.append((w1 - w0, c1 - c0))
+        log(
+            f"{name}: pushjax N={n}: run {k + 1}/{repeats}: {runs[-1][0]:.3f} s wall, "
+            f"{runs[-1][1]:.3f} s CPU"
+        )
+    end = np.asarray(traj.end_time)
+    outcome = np.asarray(traj.outcome)
+    push_seconds = float(end.sum())
+    wall, cpu = min(r[0] for r in runs), min(r[1] for r in runs)
+    return {
+        "N": n,
+        "compile_s": compile_s,
+        "temp_bytes": int(temp),
+        "wall_s": wall,
+        "cpu_s": cpu,
+        "runs_wall_cpu_s": runs,
+        "push_seconds": push_seconds,
+        "throughput": push_seconds / wall,
+        "throughput_cpu": push_seconds / cpu,
+        "outcomes": {pushjax.Outcome(k).label: int(c) for k, c in enumerate(np.bincount(outcome))},
+    }
+
+
+def time_scipy(name, system, push, states, tol, method):
+    model = NumpyPushModel(system, push)
+    ts = np.linspace(0.0, DURATION, NUM_SAMPLES)
+    wall = cpu = push_seconds = 0.0
+    nfev = []
+    outcomes = []
+    log(f"{name}: SciPy {method} tol {tol:.0e}: {len(states)} trials")
+    for x0 in states:
+        w0, c0 = clocks()
+        res = model.simulate(x0, DURATION, ts, rtol=tol, atol=tol, method=method)
+        w1, c1 = clocks()
+        wall += w1 - w0
+        cpu += c1 - c0
+        push_seconds += res.end_time
+        nfev.append(res.nfev)
+        outcomes.append(res.outcome)
+    return {
+        "method": method,
+        "tolerance": tol,
+        "trials": len(states),
+        "wall_s": wall,
+        "cpu_s": cpu,
+        "push_seconds": push_seconds,
+        "throughput": push_seconds / wall,
+        "throughput_cpu": push_seconds / cpu,
+        "mean_nfev": float(np.mean(nfev)),
+        "cpu_us_per_rhs_eval": 1e6 * cpu / float(np.sum(nfev)),
+        "outcomes": {pushjax.Outcome(k).label: int(c) for k, c in enumerate(np.bincount(outcomes))},
+    }
+
+
+# ----------------------------------------------------------------------------- profile
+def _best_time(fn, *a, repeats=3) -> tuple[float, float]:
+    """Best (wall, CPU) seconds of `fn(*a)` after a warm-up call."""
+    jax.block_until_ready(fn(*a))
+    best = (math.inf, math.inf)
+    for _ in range(repeats):
+        w0, c0 = clocks()
+        jax.block_until_ready(fn(*a))
+        w1, c1 = clocks()
+        best = min(best, (w1 - w0, c1 - c0))
+    return best
+
+
+def _separated_quadrature(polygon):
+    """The far-field fan rule of `_friction._integrals_quadrature`, x and y apart.
+
+    Same nodes, weights and result (to ~1e-14); nodes built once as constants, and no
+    `(…, 2)` trailing axis or norm over it, which is what makes the vmapped original slow.
+    """
+    from pushjax import _friction
+
+    q, w = (np.asarray(a) for a in _friction._gauss_fan_rule(polygon.ccw_vertices, 8))
+    qx, qy = q[:, 0], q[:, 1]
+
+    def integrals(poly, velocity, omega):
+        del poly
+        ax = velocity[0] - omega * qy
+        ay = velocity[1] + omega * qx
+        inv = jax.lax.rsqrt(ax * ax + ay * ay)
+        hx, hy = ax * inv, ay * inv
+        return jnp.stack([jnp.dot(w, hx), jnp.dot(w, hy)]), jnp.dot(w, qx * hy - qy * hx)
+
+    return integrals
+
+
+def _friction_costs(system, n):
+    """Cost per evaluation of support friction and its parts, batched over n velocities."""
+    from pushjax import _friction
+
+    poly = system.polygon
+    rng = np.random.default_rng(0)
+    v = jnp.asarray(rng.normal(size=(n, 2)) * 5.0)
+    w = jnp.asarray(rng.normal(size=n))
+    repeat = 20
+
+    def looped(one):
+        batched = jax.vmap(one)
+
+        def run(v, w):
+            def body(i, acc):
+                lin, ang = batched(v + 1e-30 * acc[:, :2], w)
+                return acc + jnp.concatenate([lin, ang[:, None]], axis=1)
+
+            return jax.lax.fori_loop(0, repeat, body, jnp.zeros((n, 3)))
+
+        return jax.jit(run)
+
+    sep = _separated_quadrature(poly)
+    parts = {
+        "support_friction": lambda v, w: pushjax.support_friction(poly, v, w, SUPPORT_MU),
+        "closed form only": lambda v, w: _friction._integrals_closed(poly, v, w),
+        "far-field quadrature only": lambda v, w: _friction._integrals_quadrature(poly, v, w),
+        "quadrature, x/y separated (fix)": lambda v, w: sep(poly, v, w),
+    }
+    return {k: 1e6 * _best_time(looped(f), v, w)[1] / (repeat * n) for k, f in parts.items()}
+
+
+def _inner_solves(system, push, tol):
+    """A replica of simulate's inner diffrax solves alone (no dense output, no samples).
+
+    Per trial: the two segments `[0, 0.5]`, `[0.5, 1.5]` with simulate's vector field,
+    folded event and controller; returns the Tsit5 steps of each segment.
+    """
+    import diffrax
+    import optimistix as optx
+
+    from pushjax import _simulate
+    from pushjax._simulate import _violations
+
+    # simulate's own event root finder where it has one (it must not raise on lanes
+    # of a vmapped batch that have no event).
+    bisection = getattr(_simulate, "_EventBisection", None)
+    if bisection is None:
+        root_finder = optx.Bisection(rtol=1e-14, atol=1e-13, expand_if_necessary=True)
+    else:
+        root_finder = bisection(rtol=1e-14, atol=1e-13)
+
+    def field(t, y, args):
+        mode, t_seg, v_seg, a_seg = args
+        return pushjax.mode_vector_field(system, mode, y, v_seg + a_seg * (t - t_seg), a_seg)[0]
+
+    def event_fn(t, y, args, **kwargs):
+        mode, t_seg, v_seg, a_seg = args
+        return jnp.max(_violations(system, mode, y, v_seg + a_seg * (t - t_seg), a_seg))
+
+    event = diffrax.Event(event_fn, root_finder=root_finder, direction=True)
+    bounds = [0.0, float(pushjax.jump_times(push)[0]), DURATION]
+
+    def one(x0):
+        _, v0, a0 = pushjax.finger_motion(push, 0.0)
+        mode = pushjax.select_mode(system, x0, v0, a0)
+        y, stopped, steps = x0, jnp.array(False), []
+        for t0, t1 in zip(bounds[:-1], bounds[1:]):
+            # As simulate: velocity at the segment start, acceleration at its midpoint.
+            v_seg = pushjax.finger_motion(push, t0)[1]
+            a_seg = pushjax.finger_motion(push, 0.5 * (t0 + t1))[2]
+            sol = diffrax.diffeqsolve(
+                diffrax.ODETerm(field),
+                diffrax.Tsit5(),
+                t0,
+                jnp.where(stopped, t0 + 1e-9, t1),
+                None,
+                y,
+                args=(mode, t0, v_seg, a_seg),
+                saveat=diffrax.SaveAt(t1=True),
+                stepsize_controller=diffrax.PIDController(rtol=tol, atol=tol),
+                event=event,
+                max_steps=4096,
+                throw=False,
+            )
+            steps.append(jnp.where(stopped, 0, sol.stats["num_steps"]))
+            stopped = stopped | (sol.result == diffrax.RESULTS.event_occurred)
+            y = sol.ys[-1]
+        return jnp.stack(steps)
+
+    return jax.jit(jax.vmap(one))
+
+
+def profile(name, system, push, states, tol, args):
+    """What bounds pushjax: friction cost, step counts, lane efficiency, loop overhead.
+
+    Times are CPU seconds (all threads) of one run after a warm-up run.
+    """
+    from pushjax import _friction
+
+    n = len(states)
+    x0 = jnp.asarray(states)
+    out = {"contact": name, "N": n, "tolerance": tol}
+    log(f"profile {name}: friction cost per evaluation (CPU us)")
+    out["friction_us_per_eval_batched_1000"] = _friction_costs(system, 1000)
+    out["friction_us_per_eval_single"] = _friction_costs(system, 1)
+    for k, v in out["friction_us_per_eval_batched_1000"].items():
+        log(
+            f"profile {name}:   {k:33s} {v:7.2f} batched (1000), "
+            f"{out['friction_us_per_eval_single'][k]:7.2f} single"
+        )
+    variants = {}
+    for fix in (False, True):
+        label = "fixed quadrature" if fix else "pushjax as is"
+        original = _friction._integrals_quadrature
+        if fix:
+            _friction._integrals_quadrature = _separated_quadrature(system.polygon)
+        # simulate is an inner jit: without this its cached trace would ignore the patch.
+        jax.clear_caches()
+        try:
+            log(f"profile {name}: N={n}, {label}: simulate and its inner solves alone")
+            sim = batched_simulate(
+                system, push, rtol=tol, atol=tol, num_samples=NUM_SAMPLES, max_steps=args.max_steps
+            )
+            inner = _inner_solves(system, push, tol)
+            variants[label] = {
+                "simulate_cpu_s": _best_time(sim, x0, repeats=1)[1],
+                "inner_solves_cpu_s": _best_time(inner, x0, repeats=1)[1],
+            }
+            steps = np.asarray(inner(x0))
+        finally:
+            _friction._integrals_quadrature = original
+            jax.clear_caches()
+        log(f"profile {name}:   {variants[label]}")
+    total = steps.sum(axis=1)
+    lane_steps = steps.max(axis=0).sum() * n  # steps the vmapped loops actually run
+    out["steps_per_trial_mean"] = float(total.mean())
+    out["steps_per_trial_max"] = int(total.max())
+    out["steps_per_segment_max"] = steps.max(axis=0).tolist()
+    out["vmap_lane_efficiency"] = float(steps.sum() / lane_steps)
+    out["variants"] = variants
+    for label, v in variants.items():
+        v["cpu_us_per_lane_step_simulate"] = 1e6 * v["simulate_cpu_s"] / lane_steps
+        v["cpu_us_per_lane_step_inner"] = 1e6 * v["inner_solves_cpu_s"] / lane_steps
+    log(
+        f"profile {name}: Tsit5 steps/trial mean {total.mean():.0f}, max {total.max()}; "
+        f"vmap lane efficiency {out['vmap_lane_efficiency']:.2f}"
+    )
+    for label, v in variants.items():
+        log(
+            f"profile {name}:   {label}: {v['cpu_us_per_lane_step_simulate']:.0f} CPU us per "
+            f"lane-step in simulate, {v['cpu_us_per_lane_step_inner']:.0f} in the inner "
+            "solves alone"
+        )
+    return out
+
+
+# ------------------------------------------------------------------------------ report
+def table(results) -> str:
+    lines = []
+    for name, res in results["contacts"].items():
+        acc = res["accuracy"]
+        sp = res["scipy"]
+        best = max(sp.values(), key=lambda r: r["throughput_cpu"])
+        tol_j = acc["chosen_tolerance"]["pushjax"]
+        err_j = acc["errors_at_chosen"]["pushjax"]
+        lines.append(
+            f"{name}: pushjax tol {tol_j:.0e} (max|du| {err_j['u_error']:.1e} cm, "
+            f"max|d t_end| {err_j['end_time_error']:.1e} s)"
+        )
+        for m, r in sp.items():
+            e = acc["errors_at_chosen"][m]
+            lines.append(
+                f"  SciPy {m} tol {r['tolerance']:.0e} (max|du| {e['u_error']:.1e} cm, "
+                f"max|d t_end| {e['end_time_error']:.1e} s) on {r['trials']} trials: "
+                f"{r['throughput']:.2f} push-s/s wall, {r['throughput_cpu']:.2f} per CPU-s; "
+                f"{r['mean_nfev']:.0f} RHS evals/trial, {r['cpu_us_per_rhs_eval']:.0f} CPU us each"
+            )
+        lines.append(
+            f"  {'N':>6} {'compile s':>9} {'temp GB':>7} {'wall s':>8} {'CPU s':>8} "
+            f"{'push-s':>8} {'push-s/s':>9} {'/CPU-s':>8} {'x' + best['method']:>8} "
+            f"{'x(CPU)':>7}  outcomes"
+        )
+        for r in res["pushjax"]:
+            outcomes = ", ".join(f"{k} {v}" for k, v in r["outcomes"].items() if v)
+            lines.append(
+                f"  {r['N']:>6} {r['compile_s']:>9.1f} {r['temp_bytes'] / 1e9:>7.2f} "
+                f"{r['wall_s']:>8.3f} {r['cpu_s']:>8.3f} {r['push_seconds']:>8.1f} "
+                f"{r['throughput']:>9.1f} {r['throughput_cpu']:>8.1f} "
+                f"{r['throughput'] / best['throughput']:>8.1f} "
+                f"{r['throughput_cpu'] / best['throughput_cpu']:>7.1f}  {outcomes}"
+            )
+    lines += [
+        "push-s/s: simulated push-seconds (each trial up to its end_time) per wall-second;",
+        "/CPU-s: per CPU-second of this process (all threads), less sensitive to other load.",
+        "x<method>: pushjax over the faster SciPy method (wall and CPU). SciPy ran on a",
+        "subset of the trials; its throughput is a rate per push-second, so it compares",
+        "at every N. Load average during the run: "
+        + ", ".join(f"{x:.1f}" for x in results.get("load_average", [])),
+    ]
+    return "\n".join(lines)
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--sizes", default="1,100,10000", help="batch sizes N, comma-separated")
+    parser.add_argument("--out", default=str(Path(__file__).resolve().parent / "results"))
+    parser.add_argument("--quick", action="store_true", help="small sizes, for a smoke run")
+    parser.add_argument("--scipy-trials", type=int, default=30)
+    parser.add_argument("--check-trials", type=int, default=5, help="trials for the accuracy check")
+    parser.add_argument("--target-error", type=float, default=1e-7, help="max |u - u_ref|, cm")
+    parser.add_argument("--scipy-methods", default=",".join(SCIPY_METHODS))
+    parser.add_argument("--contacts", default=",".join(CONTACTS))
+    parser.add_argument(
+        "--max-steps",
+        type=int,
+        default=1024,
+        help="simulate's max_steps in the timed runs (its default 4096 needs ~16 GB of "
+        "dense-output buffers at N = 10 000; the accuracy sweep always uses 4096)",
+    )
+    parser.add_argument("--repeats", type=int, default=3, help="timed runs (N <= 1000)")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--profile", action="store_true", help="measure what bounds pushjax")
+    parser.add_argument("--profile-n", type=int, default=1000, help="batch size to profile")
+    parser.add_argument("--profile-contacts", default="frictionless")
+    args = parser.parse_args(argv)
+    sizes = [int(s) for s in args.sizes.split(",")]
+    if args.quick:
+        sizes = [1, 20]
+        args.scipy_trials, args.check_trials, args.profile_n = 4, 3, 50
+    args.scipy_methods = args.scipy_methods.split(",")
+    out_dir = Path(args.out)
+    out_dir.mkdir(parents=True, exist_ok=True)
+
+    results = {
+        "scene": {
+            "vertices": VERTICES,
+            "edge": EDGE,
+            "finger_radius": FINGER_RADIUS,
+            "support_mu": SUPPORT_MU,
+            "finger_velocity": FINGER_VELOCITY,
+            "finger_acceleration": FINGER_ACCELERATION,
+            "duration": DURATION,
+            "u0": f"uniform in the middle {MIDDLE:.0%} of the edge, seed {args.seed}",
+            "num_samples": NUM_SAMPLES,
+            "max_steps": args.max_steps,
+        },
+        "target_error_cm": args.target_error,
+        "reference": REFERENCE,
+        "machine": {
+            "platform": platform.platform(),
+            "cpu_count": os.cpu_count(),
+            "jax": jax.__version__,
+            "jax_backend": jax.default_backend(),
+            "pushjax": pushjax.__file__,
+            "pushjax_source": _source_version(),
+        },
+        "contacts": {},
+    }
+    log(f"sizes {sizes}, SciPy on {args.scipy_trials} trials, target |du| {args.target_error}")
+    for name in args.contacts.split(","):
+        system, push = make_scene(CONTACTS[name])
+        states = draw_initial_states(system, push, max(max(sizes), args.scipy_trials), args.seed)
+        acc = match_accuracy(name, system, push, states[: args.check_trials], args)
+        res = {"accuracy": acc, "scipy": {}, "pushjax": []}
+        for method in args.scipy_methods:
+            tol = acc["chosen_tolerance"][method]
+            res["scipy"][method] = time_scipy(
+                name, system, push, states[: args.scipy_trials], tol, method
+            )
+            r = res["scipy"][method]
+            log(
+                f"{name}: SciPy {method}: {r['throughput']:.2f} push-s/s wall, "
+                f"{r['throughput_cpu']:.2f} per CPU-s"
+            )
+        best = max(res["scipy"].values(), key=lambda r: r["throughput_cpu"])
+        tol = acc["chosen_tolerance"]["pushjax"]
+        for n in sizes:
+            r = time_pushjax(name, system, push, states[:n], tol, args)
+            res["pushjax"].append(r)
+            log(
+                f"{name}: pushjax N={n}: compile {r['compile_s']:.1f} s, "
+                f"{r['throughput']:.1f} push-s/s wall = "
+                f"{r['throughput'] / best['throughput']:.1f}x SciPy {best['method']}, "
+                f"{r['throughput_cpu']:.1f} per CPU-s = "
+                f"{r['throughput_cpu'] / best['throughput_cpu']:.1f}x"
+            )
+        if args.profile and name in args.profile_contacts.split(","):
+            res["profile"] = profile(name, system, push, states[: args.profile_n], tol, args)
+        results["contacts"][name] = res
+        (out_dir / "simulate.json").write_text(json.dumps(results, indent=1, default=float))
+    results["load_average"] = list(os.getloadavg())
+    text = table(results)
+    print(text, flush=True)
+    (out_dir / "simulate.json").write_text(json.dumps(results, indent=1, default=float))
+    (out_dir / "simulate.txt").write_text(text + "\n")
+    log(f"wrote {out_dir / 'simulate.json'} and {out_dir / 'simulate.txt'}")
+
+
+if __name__ == "__main__":
+    main()
