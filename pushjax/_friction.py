@@ -34,6 +34,7 @@ needs; the reduced dynamics never rest on the table while pushed.)
 
 from __future__ import annotations
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 
@@ -129,9 +130,14 @@ def _integrals_closed(polygon: Polygon, velocity: Array, omega: Array):
 def _integrals_quadrature(polygon: Polygon, velocity: Array, omega: Array):
     """`(∫v̂ dA, ∫q×v̂ dA)` by the fan Gauss rule; needs `v_q != 0` on the polygon."""
     q, w = _gauss_fan_rule(polygon.ccw_vertices, _GAUSS_ORDER)
-    vq = velocity[None, :] + omega * _rot90(q)
-    vhat = vq / jnp.linalg.norm(vq, axis=-1, keepdims=True)
-    return jnp.sum(w[:, None] * vhat, axis=0), jnp.sum(w * _cross(q, vhat))
+    # Components kept apart and one rsqrt per node: this is the hot loop of a batched
+    # simulation, and XLA:CPU vectorises it far better than norms over (m, 2) arrays.
+    qx, qy = q[:, 0], q[:, 1]
+    ax = velocity[0] - omega * qy
+    ay = velocity[1] + omega * qx
+    inv = jax.lax.rsqrt(ax * ax + ay * ay)
+    hx, hy = ax * inv, ay * inv
+    return jnp.stack([jnp.dot(w, hx), jnp.dot(w, hy)]), jnp.dot(w, qx * hy - qy * hx)
 
 
 def support_friction(

@@ -13,7 +13,7 @@ exactly on every jump), at the end of the push, or at the first event:
 
 All event conditions are folded into one scalar "violation" (the largest of the
 active ones, each negative while the model holds), located to ~1e-13 s by bisection on
-diffrax's dense output. At each segment start the current mode is checked
+the solver's interpolant within the step. At each segment start the current mode is checked
 again against the new acceleration: rolling whose force leaves the cone slides, and
 `f_n < 0` is a separation at that instant.
 
@@ -260,8 +260,8 @@ def simulate(
     """Simulate one push for `duration` seconds from `state0 = (s, u, omega, v_T)`.
 
     The initial mode is `pushjax.select_mode` at `state0`. Samples are
-    `linspace(0, duration, num_samples)` from diffrax's dense output (Tsit5 by default,
-    adaptive PID steps with `rtol`, `atol`). Pure and single-sample: `jax.vmap` it
+    `linspace(0, duration, num_samples)`, interpolated within steps by diffrax (Tsit5
+    by default, adaptive PID steps with `rtol`, `atol`). Pure and single-sample: `jax.vmap` it
     over systems, pushes, initial states or durations; one jit serves the batch. A
     trial's failure is its own `outcome` and cannot turn its neighbours into NaN.
     Returns a `Trajectory`.
@@ -350,27 +350,32 @@ def _simulate(
             dt0=None,
             y0=y_safe,
             args=(mode_safe, t, v_F, a_F),
-            saveat=diffrax.SaveAt(t1=True, dense=True),
+            # Samples at the requested times inside this segment (diffrax interpolates
+            # them within each step), not dense output: its buffers scale with
+            # max_steps, which dominates memory and time in large batches.
+            saveat=diffrax.SaveAt(
+                subs=(diffrax.SubSaveAt(t1=True), diffrax.SubSaveAt(ts=jnp.clip(ts, t, t_stop)))
+            ),
             stepsize_controller=controller,
             event=event,
             max_steps=max_steps,
             throw=False,
             **({} if adjoint is None else {"adjoint": adjoint}),
         )
+        (ts_last, _), (ys_last, ys_samples) = sol.ts, sol.ys
         hit = sol.result == diffrax.RESULTS.event_occurred
-        t_end = jnp.where(hit, sol.ts[-1], t_stop)
-        y_end = sol.ys[-1]
+        t_end = jnp.where(hit, ts_last[-1], t_stop)
+        y_end = ys_last[-1]
         failed = ~((sol.result == diffrax.RESULTS.successful) | hit) | ~jnp.all(jnp.isfinite(y_end))
         # On failure (max_steps, a stalled step) diffrax returns the time it reached;
         # keep the samples up to there and end the push at that time.
-        t_reached = sol.ts[-1]
+        t_reached = ts_last[-1]
         reached_ok = failed & jnp.isfinite(t_reached) & jnp.all(jnp.isfinite(y_end))
         t_end = jnp.where(failed, jnp.where(reached_ok, t_reached, t), t_end)
         y_end = jnp.where(failed & ~reached_ok, y, y_end)
-        # Samples inside this segment, from the dense output.
+        # Samples inside this segment; those past an event or a failure are inf.
         in_seg = active & (ts >= t) & (ts <= t_end) & (~failed | reached_ok)
-        y_samples = jax.vmap(sol.evaluate)(jnp.clip(ts, t, t_end))
-        y_samples = jnp.where(jnp.isfinite(y_samples), y_samples, y)
+        y_samples = jnp.where(jnp.isfinite(ys_samples), ys_samples, y_end)
         out_y = jnp.where(in_seg[:, None], y_samples, out_y)
         out_mode = jnp.where(in_seg, mode, out_mode)
         out_valid = out_valid | in_seg
