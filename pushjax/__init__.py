@@ -35,4 +35,34 @@ from ._simulate import initial_state as initial_state
 from ._simulate import simulate as simulate
 from ._system import PushSystem as PushSystem
 
+# isort: split
+
+# Nonlinear observability: Lie derivatives, the codistribution, the paper's systems.
+from ._gho_map import GHOConditioning as GHOConditioning
+from ._gho_map import gho_conditioning as gho_conditioning
+from ._gho_map import gho_jacobian as gho_jacobian
+from ._gho_map import gho_map as gho_map
+from ._lie import lie_derivative as lie_derivative
+from ._lie import lie_derivative_tree as lie_derivative_tree
+from ._lie import lie_derivatives as lie_derivatives
+from ._lie import lie_sequence as lie_sequence
+from ._lie import lie_words as lie_words
+from ._observability import ObservabilityReport as ObservabilityReport
+from ._observability import codistribution_labels as codistribution_labels
+from ._observability import codistribution_row_scales as codistribution_row_scales
+from ._observability import observability_codistribution as observability_codistribution
+from ._observability import observability_rank as observability_rank
+from ._observability import observability_report as observability_report
+from ._observability import observation_space as observation_space
+from ._observability_map import ObservabilityMap as ObservabilityMap
+from ._observability_map import observability_map as observability_map
+from ._observability_map import plot_observability_map as plot_observability_map
+from ._observability_systems import ControlAffineSystem as ControlAffineSystem
+from ._observability_systems import frictionless_contact_system as frictionless_contact_system
+from ._observability_systems import linear_system as linear_system
+from ._observability_systems import rolling_contact_system as rolling_contact_system
+from ._observability_systems import sliding_contact_system as sliding_contact_system
+from ._taylor import TaylorPolynomial as TaylorPolynomial
+from ._taylor import taylor_polynomial as taylor_polynomial
+
 __version__ = "0.1.0"

@@ -18,6 +18,7 @@ __all__ = ["CLIError", "main"]
 COMMANDS = [
     "pushjax._cmd_simulate",
     "pushjax._cmd_demo",
+    "pushjax._cmd_observability",
 ]
 
 

@@ -11,6 +11,7 @@ worst case and far less in practice after XLA's common-subexpression elimination
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Callable, Sequence
 
 import jax
@@ -18,7 +19,13 @@ import jax.numpy as jnp
 
 from ._types import Array
 
-__all__ = ["lie_derivative", "lie_derivatives", "lie_sequence"]
+__all__ = [
+    "lie_derivative",
+    "lie_derivative_tree",
+    "lie_derivatives",
+    "lie_sequence",
+    "lie_words",
+]
 
 Field = Callable[[Array], Array]
 Function = Callable[[Array], Array]
@@ -58,3 +65,60 @@ def lie_derivatives(h: Function, f: Field, order: int) -> Function:
         return jnp.stack(out)
 
     return all_orders
+
+
+def lie_words(num_fields: int, order: int) -> tuple[tuple[int, ...], ...]:
+    """The words of `lie_derivative_tree`, in its order: by length, then lexicographic.
+
+    A word `(i_1, ..., i_k)` stands for $L_{f_{i_1}} \\cdots L_{f_{i_k}} h$ (the
+    rightmost field acts first, as in `lie_sequence`); `()` is $h$ itself. There are
+    $\\sum_{k=0}^{K} m^k$ words for `m = num_fields` and `K = order`.
+    """
+    if order < 0:
+        raise ValueError(f"order must be >= 0, got {order}")
+    if num_fields < 1:
+        raise ValueError(f"num_fields must be >= 1, got {num_fields}")
+    return tuple(
+        w for k in range(order + 1) for w in itertools.product(range(num_fields), repeat=k)
+    )
+
+
+def lie_derivative_tree(h: Function, fields: Callable[[Array], Array], order: int) -> Function:
+    r"""Return `x -> stack([L_w h(x) for w in lie_words(m, order)])`: every mixed Lie
+    derivative of `h` along `m` fields up to length `order`, in one function.
+
+    `fields(x)` returns the `(m, n)` stack of vector fields $f_1(x), \dots, f_m(x)$
+    (for a control-affine system: the drift, then the input fields). The result has
+    shape `(W, *h_shape)` with `W = len(lie_words(m, order))`.
+
+    Level $k+1$ is built from level $k$ by one `jax.linearize` and a `vmap` of its
+    linear map over the $m$ tangents $f_j(x)$:
+    $L_{f_j}\,\Phi_k(x) = \frac{\partial\Phi_k}{\partial x}(x)\,f_j(x)$. So `h` and the
+    fields are traced once per level, not once per word: tracing and compile time
+    grow linearly in `order`, while `lie_sequence` per word would grow like $m^k$.
+    Values equal `lie_sequence(h, [f_{i_1}, ..., f_{i_k}])` word by word.
+    """
+    if order < 0:
+        raise ValueError(f"order must be >= 0, got {order}")
+
+    def level0(x):
+        return [jnp.asarray(h(x))[None]]
+
+    def extend(previous):
+        def levels(x):
+            values, linear = jax.linearize(previous, x)
+            # Leading axis j is the outermost (leftmost) field of the new words, so
+            # flattening (j, word) gives the lexicographic order of `lie_words`.
+            new = jax.vmap(lambda t: linear(t)[-1])(fields(x))
+            return [*values, new.reshape(-1, *new.shape[2:])]
+
+        return levels
+
+    tree = level0
+    for _ in range(order):
+        tree = extend(tree)
+
+    def all_words(x):
+        return jnp.concatenate(tree(x), axis=0)
+
+    return all_words
