@@ -331,28 +331,6 @@ def _best_time(fn, *a, repeats=3) -> tuple[float, float]:
     return best
 
 
-def _separated_quadrature(polygon):
-    """The far-field fan rule of `_friction._integrals_quadrature`, x and y apart.
-
-    Same nodes, weights and result (to ~1e-14); nodes built once as constants, and no
-    `(…, 2)` trailing axis or norm over it, which is what makes the vmapped original slow.
-    """
-    from pushjax import _friction
-
-    q, w = (np.asarray(a) for a in _friction._gauss_fan_rule(polygon.ccw_vertices, 8))
-    qx, qy = q[:, 0], q[:, 1]
-
-    def integrals(poly, velocity, omega):
-        del poly
-        ax = velocity[0] - omega * qy
-        ay = velocity[1] + omega * qx
-        inv = jax.lax.rsqrt(ax * ax + ay * ay)
-        hx, hy = ax * inv, ay * inv
-        return jnp.stack([jnp.dot(w, hx), jnp.dot(w, hy)]), jnp.dot(w, qx * hy - qy * hx)
-
-    return integrals
-
-
 def _friction_costs(system, n):
     """Cost per evaluation of support friction and its parts, batched over n velocities."""
     from pushjax import _friction
@@ -375,12 +353,10 @@ def _friction_costs(system, n):
 
         return jax.jit(run)
 
-    sep = _separated_quadrature(poly)
     parts = {
         "support_friction": lambda v, w: pushjax.support_friction(poly, v, w, SUPPORT_MU),
         "closed form only": lambda v, w: _friction._integrals_closed(poly, v, w),
         "far-field quadrature only": lambda v, w: _friction._integrals_quadrature(poly, v, w),
-        "quadrature, x/y separated (fix)": lambda v, w: sep(poly, v, w),
     }
     return {k: 1e6 * _best_time(looped(f), v, w)[1] / (repeat * n) for k, f in parts.items()}
 
@@ -451,7 +427,6 @@ def profile(name, system, push, states, tol, args):
 
     Times are CPU seconds (all threads) of one run after a warm-up run.
     """
-    from pushjax import _friction
 
     n = len(states)
     x0 = jnp.asarray(states)
@@ -464,29 +439,19 @@ def profile(name, system, push, states, tol, args):
             f"profile {name}:   {k:33s} {v:7.2f} batched (1000), "
             f"{out['friction_us_per_eval_single'][k]:7.2f} single"
         )
-    variants = {}
-    for fix in (False, True):
-        label = "fixed quadrature" if fix else "pushjax as is"
-        original = _friction._integrals_quadrature
-        if fix:
-            _friction._integrals_quadrature = _separated_quadrature(system.polygon)
-        # simulate is an inner jit: without this its cached trace would ignore the patch.
-        jax.clear_caches()
-        try:
-            log(f"profile {name}: N={n}, {label}: simulate and its inner solves alone")
-            sim = batched_simulate(
-                system, push, rtol=tol, atol=tol, num_samples=NUM_SAMPLES, max_steps=args.max_steps
-            )
-            inner = _inner_solves(system, push, tol)
-            variants[label] = {
-                "simulate_cpu_s": _best_time(sim, x0, repeats=1)[1],
-                "inner_solves_cpu_s": _best_time(inner, x0, repeats=1)[1],
-            }
-            steps = np.asarray(inner(x0))
-        finally:
-            _friction._integrals_quadrature = original
-            jax.clear_caches()
-        log(f"profile {name}:   {variants[label]}")
+    log(f"profile {name}: N={n}: simulate and its inner solves alone")
+    sim = batched_simulate(
+        system, push, rtol=tol, atol=tol, num_samples=NUM_SAMPLES, max_steps=args.max_steps
+    )
+    inner = _inner_solves(system, push, tol)
+    variants = {
+        "pushjax": {
+            "simulate_cpu_s": _best_time(sim, x0, repeats=1)[1],
+            "inner_solves_cpu_s": _best_time(inner, x0, repeats=1)[1],
+        }
+    }
+    steps = np.asarray(inner(x0))
+    log(f"profile {name}:   {variants['pushjax']}")
     total = steps.sum(axis=1)
     lane_steps = steps.max(axis=0).sum() * n  # steps the vmapped loops actually run
     out["steps_per_trial_mean"] = float(total.mean())
@@ -501,11 +466,15 @@ def profile(name, system, push, states, tol, args):
         f"profile {name}: Tsit5 steps/trial mean {total.mean():.0f}, max {total.max()}; "
         f"vmap lane efficiency {out['vmap_lane_efficiency']:.2f}"
     )
+    friction = out["friction_us_per_eval_batched_1000"]["support_friction"]
     for label, v in variants.items():
+        # A Tsit5 step evaluates the field 6 times (FSAL) and the folded event once.
+        share = 7 * friction / v["cpu_us_per_lane_step_inner"]
+        v["friction_share_of_inner_step"] = share
         log(
             f"profile {name}:   {label}: {v['cpu_us_per_lane_step_simulate']:.0f} CPU us per "
             f"lane-step in simulate, {v['cpu_us_per_lane_step_inner']:.0f} in the inner "
-            "solves alone"
+            f"solves alone, of which support friction (7 evaluations) ~{100 * share:.0f}%"
         )
     return out
 
@@ -569,9 +538,8 @@ def main(argv=None):
     parser.add_argument(
         "--max-steps",
         type=int,
-        default=1024,
-        help="simulate's max_steps in the timed runs (its default 4096 needs ~16 GB of "
-        "dense-output buffers at N = 10 000; the accuracy sweep always uses 4096)",
+        default=4096,
+        help="simulate's max_steps in the timed runs (default 4096, simulate's own)",
     )
     parser.add_argument("--repeats", type=int, default=3, help="timed runs (N <= 1000)")
     parser.add_argument("--seed", type=int, default=0)
