@@ -65,4 +65,65 @@ from ._observability_systems import sliding_contact_system as sliding_contact_sy
 from ._taylor import TaylorPolynomial as TaylorPolynomial
 from ._taylor import taylor_polynomial as taylor_polynomial
 
+# isort: split
+
+# Observers (GHO, Zimmer-style Newton), the angle sensor, the paper's experiments.
+from ._angle_sensor import AngleSensor as AngleSensor
+from ._angle_sensor import held_sample as held_sample
+from ._angle_sensor import measure_angles as measure_angles
+from ._angle_sensor import sample_times as sample_times
+from ._experiments import PAPER_TABLE1 as PAPER_TABLE1
+from ._experiments import PlantRecord as PlantRecord
+from ._experiments import Table1Row as Table1Row
+from ._experiments import Trial as Trial
+from ._experiments import TrialConfig as TrialConfig
+from ._experiments import TrialOutcome as TrialOutcome
+from ._experiments import TrialResult as TrialResult
+from ._experiments import figure1_trial as figure1_trial
+from ._experiments import gho_trial as gho_trial
+from ._experiments import make_trials as make_trials
+from ._experiments import plant_record as plant_record
+from ._experiments import row_summary as row_summary
+from ._experiments import run_trials as run_trials
+from ._experiments import table1 as table1
+from ._experiments import table1_config as table1_config
+from ._experiments import table1_system as table1_system
+from ._experiments import table1_trials as table1_trials
+from ._experiments import trial_result as trial_result
+from ._figures import plot_figure1 as plot_figure1
+from ._figures import plot_figure4 as plot_figure4
+from ._figures import plot_table1 as plot_table1
+from ._figures import save_scene_gif as save_scene_gif
+from ._figures import scene_poses as scene_poses
+from ._friction_jet import FrictionJet as FrictionJet
+from ._friction_jet import friction_jet as friction_jet
+from ._friction_jet import support_friction_jet as support_friction_jet
+from ._gain import gho_gain as gho_gain
+from ._gain import gho_gain_matrix as gho_gain_matrix
+from ._gain import shift_matrix as shift_matrix
+from ._gho import GHOCorrection as GHOCorrection
+from ._gho import GHOObserver as GHOObserver
+from ._gho import GHOState as GHOState
+from ._gho import GHOStatus as GHOStatus
+from ._gho import gho_correction as gho_correction
+from ._gho import gho_init as gho_init
+from ._gho import gho_step as gho_step
+from ._gho import gho_vector_field as gho_vector_field
+from ._gho import observer_map as observer_map
+from ._gho import observer_map_jacobian as observer_map_jacobian
+from ._gho import perceived_pose as perceived_pose
+from ._newton import InitialPose as InitialPose
+from ._newton import NewtonDetails as NewtonDetails
+from ._newton import NewtonEstimator as NewtonEstimator
+from ._newton import NewtonRun as NewtonRun
+from ._newton import NewtonState as NewtonState
+from ._newton import NewtonStatus as NewtonStatus
+from ._newton import initial_pose as initial_pose
+from ._newton import newton_init as newton_init
+from ._newton import newton_run as newton_run
+from ._newton import newton_step as newton_step
+from ._newton import newton_trial as newton_trial
+from ._newton import newton_trial_details as newton_trial_details
+from ._newton import window_residual as window_residual
+
 __version__ = "0.1.0"

@@ -108,16 +108,17 @@ def contact_friction(system: PushSystem, u, omega, v_T, v_n) -> tuple[Array, Arr
     return -jnp.dot(force, t_b), jnp.dot(force, n_b), torque
 
 
-def _common(system: PushSystem, state: ContactState, v_F, a_F):
+def _common(system: PushSystem, state: ContactState, v_F, a_F, friction=None):
     s, u, omega, v_T = state
     fin = finger_in_contact_frame(system, s, v_F, a_F)
     v_n = fin.v_Fn - u * omega
-    F_T, F_n, tau = contact_friction(system, u, omega, v_T, v_n)
+    friction = contact_friction if friction is None else friction
+    F_T, F_n, tau = friction(system, u, omega, v_T, v_n)
     return s, u, omega, v_T, fin, F_T, F_n, tau
 
 
 def sliding_vector_field(
-    system: PushSystem, state: ContactState, v_F, a_F, sigma_mu
+    system: PushSystem, state: ContactState, v_F, a_F, sigma_mu, *, friction=None
 ) -> tuple[Array, ContactForce]:
     r"""Sliding contact with $f_t = -\sigma\mu_c f_n$; `sigma_mu` $= \sigma\mu_c$.
 
@@ -127,8 +128,13 @@ def sliding_vector_field(
     $\dot v_T = -\sigma\mu_c f_n + F_T - \omega(v_{Fn} - u\omega)$,
     $\dot u = v_T - v_{FT} - (r + d)\omega$, $\dot s = r\omega$ (MODEL.md, "Sliding").
     Returns `(d state / dt, ContactForce)`.
+
+    `friction` (every vector field here takes it): a callable with the signature of
+    `pushjax.contact_friction`, `(system, u, omega, v_T, v_n) -> (F_T, F_n, tau)`, used
+    in its place; default `None` is `contact_friction`. The observers pass a local
+    Taylor model of it (`pushjax._friction_jet`) to differentiate cheaply.
     """
-    s, u, omega, v_T, fin, F_T, F_n, tau = _common(system, state, v_F, a_F)
+    s, u, omega, v_T, fin, F_T, F_n, tau = _common(system, state, v_F, a_F, friction)
     r, d, rho = system.finger_radius, system.d, system.rho
     K = fin.a_Fn - 2.0 * omega * (v_T - fin.v_FT) + (r + d) * omega**2
     lever = u + sigma_mu * d
@@ -141,17 +147,17 @@ def sliding_vector_field(
 
 
 def frictionless_vector_field(
-    system: PushSystem, state: ContactState, v_F, a_F
+    system: PushSystem, state: ContactState, v_F, a_F, *, friction=None
 ) -> tuple[Array, ContactForce]:
     r"""Frictionless contact: sliding with $\mu_c = 0$ (MODEL.md, "Frictionless contact").
 
     $\dot\omega = (u(K - F_n) + \tau)/(u^2 + \rho^2)$, $\dot v_T = \omega(u\omega - v_{Fn}) + F_T$.
     """
-    return sliding_vector_field(system, state, v_F, a_F, 0.0)
+    return sliding_vector_field(system, state, v_F, a_F, 0.0, friction=friction)
 
 
-def _rolling(system: PushSystem, state: ContactState, v_F, a_F):
-    s, u, omega, v_T, fin, F_T, F_n, tau = _common(system, state, v_F, a_F)
+def _rolling(system: PushSystem, state: ContactState, v_F, a_F, friction=None):
+    s, u, omega, v_T, fin, F_T, F_n, tau = _common(system, state, v_F, a_F, friction)
     r, d, rho = system.finger_radius, system.d, system.rho
     omega_dot = (u * fin.a_Fn - d * fin.a_FT + r * u * omega**2 + d * F_T - u * F_n + tau) / (
         u**2 + d**2 + rho**2
@@ -162,7 +168,9 @@ def _rolling(system: PushSystem, state: ContactState, v_F, a_F):
     return r * omega, -r * omega, omega_dot, v_T_dot, ContactForce(f_n, f_t)
 
 
-def rolling_vector_field(system: PushSystem, state, v_F, a_F) -> tuple[Array, ContactForce]:
+def rolling_vector_field(
+    system: PushSystem, state, v_F, a_F, *, friction=None
+) -> tuple[Array, ContactForce]:
     r"""Rolling contact on MODEL.md's 3-state $(s, u, \omega)$.
 
     $\dot u = -r\omega$, $v = v_F + \omega(d\,T - u\,n)$ (so $v_T = v_{FT} + d\omega$),
@@ -173,14 +181,19 @@ def rolling_vector_field(system: PushSystem, state, v_F, a_F) -> tuple[Array, Co
     """
     s, u, omega = state
     v_T = jnp.dot(v_F, contact_frame(system, s)[2]) + system.d * omega
-    s_dot, u_dot, omega_dot, _, force = _rolling(system, jnp.stack([s, u, omega, v_T]), v_F, a_F)
+    s_dot, u_dot, omega_dot, _, force = _rolling(
+        system, jnp.stack([s, u, omega, v_T]), v_F, a_F, friction
+    )
     return jnp.stack([s_dot, u_dot, omega_dot]), force
 
 
 def mode_vector_field(
-    system: PushSystem, mode, state: ContactState, v_F, a_F
+    system: PushSystem, mode, state: ContactState, v_F, a_F, *, friction=None
 ) -> tuple[Array, ContactForce]:
-    """The 4-state vector field and contact force of `mode` (a traced `Mode` integer)."""
+    """The 4-state vector field and contact force of `mode` (a traced `Mode` integer).
+
+    `friction`: see `sliding_vector_field`.
+    """
     mu_c = system.contact_mu
     # mu_c may be inf (rolling only); the sliding branch is then unused, but an inf
     # coefficient would make its (discarded) values and gradients NaN.
@@ -190,8 +203,8 @@ def mode_vector_field(
         mu_finite,
         jnp.where(mode == Mode.SLIDING_NEGATIVE, -mu_finite, 0.0),
     )
-    slide, f_slide = sliding_vector_field(system, state, v_F, a_F, sigma_mu)
-    *roll, f_roll = _rolling(system, state, v_F, a_F)
+    slide, f_slide = sliding_vector_field(system, state, v_F, a_F, sigma_mu, friction=friction)
+    *roll, f_roll = _rolling(system, state, v_F, a_F, friction)
     rolling = mode == Mode.ROLLING
     field = jnp.where(rolling, jnp.stack(roll), slide)
     force = ContactForce(

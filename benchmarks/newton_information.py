@@ -1,0 +1,118 @@
+"""How much one window of contact angles says about the state: the Cramér–Rao bound.
+
+    python benchmarks/newton_information.py [--noise 0.5] [--windows 0.05,0.1,0.3]
+        [--out results/bench_newton]
+
+For Table 1's object and push (5 cm/s north, no acceleration), starting at rest
+relative to the finger at `u0`, the window problem of the Newton estimator at a
+window start `t0` has the Fisher information `JᵀJ / σ²` (i.i.d. Gaussian noise of σ on
+s, `J = ∂s(t_i)/∂x(t0)` from `jax.jacfwd` through the window solve). The standard
+deviation `σ [(JᵀJ)⁻¹]^{1/2}` of any unbiased estimate from that window alone is printed
+for `u` (cm) and `ω` (rad/s), for the full window state (the moving window) and, at
+t0 = 0, for `u₀` alone with `s₀` (the initial-pose problem, at rest relative to the
+finger). Written to `DIR/bench_newton_information.json` and `.txt`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+import pushjax
+from pushjax._newton import rest_state, window_residual
+
+
+def _std(jac, sigma):
+    cov = sigma**2 * np.linalg.inv(np.asarray(jac.T @ jac))
+    return np.sqrt(np.diag(cov))
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--noise", type=float, default=0.5, help="sensor noise, degrees")
+    p.add_argument("--windows", default="0.05,0.1,0.3", help="window lengths, s")
+    p.add_argument("--u0", default="1.0,-2.0,2.5", help="initial contacts, cm")
+    p.add_argument("--start", type=float, default=0.2, help="a later window start, s")
+    p.add_argument("--out", default="results/bench_newton")
+    args = p.parse_args(argv)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    push = pushjax.Push([0.0, 5.0])
+    rows = []
+    for contact in ("frictionless", "rolling"):
+        system = pushjax.table1_system(contact)
+        sigma = float(system.finger_radius) * math.radians(args.noise)
+        for window in (float(w) for w in args.windows.split(",")):
+            est = pushjax.NewtonEstimator(system, push, window=window)
+            m = est.window + 1
+            valid = jnp.ones(m, bool)
+            zeros = jnp.zeros(m)
+
+            @jax.jit
+            def jac_state(x, j, est=est, valid=valid, zeros=zeros):
+                return jax.jacfwd(lambda y: window_residual(est, y, j, zeros, valid)[0])(x)
+
+            @jax.jit
+            def jac_pose(q, est=est, valid=valid, zeros=zeros):
+                def r(q):
+                    x = rest_state(est, q[0], q[1])
+                    return window_residual(est, x, 0, zeros, valid)[0]
+
+                return jax.jacfwd(r)(q)
+
+            for u0 in (float(u) for u in args.u0.split(",")):
+                x0 = pushjax.initial_state(system, push, contact=u0, normal_angle=math.pi / 2)
+                j = round(args.start * est.sample_rate)
+                traj = pushjax.simulate(system, push, x0, args.start, num_samples=j + 1)
+                x_later = jnp.array([traj.s[-1], traj.u[-1], traj.omega[-1], traj.v_T[-1]])
+                for t0, x in [(0.0, x0), (args.start, x_later)]:
+                    std = _std(jac_state(x[: est.order], round(t0 * est.sample_rate)), sigma)
+                    rows.append(
+                        {
+                            "contact": contact,
+                            "window": window,
+                            "u0": u0,
+                            "t0": t0,
+                            "problem": "window state",
+                            "std_u": float(std[1]),
+                            "std_omega": float(std[2]),
+                        }
+                    )
+                std = _std(jac_pose(jnp.array([x0[0], u0])), sigma)
+                rows.append(
+                    {
+                        "contact": contact,
+                        "window": window,
+                        "u0": u0,
+                        "t0": 0.0,
+                        "problem": "initial pose",
+                        "std_u": float(std[1]),
+                        "std_omega": None,
+                    }
+                )
+    lines = [
+        f"sensor noise {args.noise}° on a 1 cm finger; std of an unbiased estimate",
+        f"{'contact':12} {'window':>6} {'u0':>5} {'t0':>4} {'problem':13} "
+        f"{'std u (cm)':>10} {'std ω':>8}",
+    ]
+    for r in rows:
+        om = "-" if r["std_omega"] is None else f"{r['std_omega']:.3f}"
+        lines.append(
+            f"{r['contact']:12} {r['window']:>6g} {r['u0']:>5g} {r['t0']:>4g} "
+            f"{r['problem']:13} {r['std_u']:>10.3f} {om:>8}"
+        )
+    text = "\n".join(lines)
+    print(text)
+    (out / "bench_newton_information.json").write_text(json.dumps(rows, indent=2))
+    (out / "bench_newton_information.txt").write_text(text + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

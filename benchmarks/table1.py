@@ -1,0 +1,305 @@
+"""Benchmark: Table 1's GHO trials in pushjax against a NumPy/SciPy implementation.
+
+    python benchmarks/table1.py [--sizes 30,180,1000] [--reference 2] [--out DIR]
+
+Measures, in one run:
+
+- compile time of the Table 1 run (both contact types);
+- wall time of the 180 Table 1 trials after compilation;
+- trials per second at each of `--sizes` (the paper's six rows, mixed);
+- the same GHO trial in NumPy/SciPy (`benchmarks/_gho_reference.py`: SymPy-derived
+  observer map, NumPy friction jets, `solve_ivp` RK45 at the same tolerances) on
+  `--reference` trials per contact type, and the agreement of its outcomes;
+- the paper's 100 s (rolling) / 600 s (frictionless) of computer time per simulated
+  second;
+- Table 1's outcome counts at rtol = atol = 1e-8 and 10× tighter, side by side;
+- a profile of what bounds the run: steps per trial, and the cost of one observer
+  right-hand side (friction jet, Lie derivatives) against one plant evaluation.
+
+Ratios are printed and written to `DIR/bench_table1.json` and `.txt`. The machine's
+load average is recorded too: timings on a shared machine are upper bounds.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import sys
+import time
+from pathlib import Path
+
+import jax
+
+jax.config.update("jax_num_cpu_devices", os.cpu_count() or 1)
+
+import jax.numpy as jnp  # noqa: E402
+import numpy as np  # noqa: E402
+
+import pushjax  # noqa: E402
+from pushjax._cmd_demo import PAPER_HEPTAGON  # noqa: E402
+
+sys.path.insert(0, str(Path(__file__).parent))
+from _gho_reference import ReferenceModel, reference_trial  # noqa: E402
+
+PAPER_SECONDS_PER_SIMULATED_SECOND = {"rolling": 100.0, "frictionless": 600.0}
+
+
+def _table1_batches(num_per_row, seed, **options):
+    """`{contact: (config, trials)}` for the six rows, as `pushjax.table1` builds them."""
+    base = jax.random.PRNGKey(seed)
+    out = {}
+    for contact in ("frictionless", "rolling"):
+        config = pushjax.table1_config(contact, **options)
+        idx = [i for i, r in enumerate(pushjax.PAPER_TABLE1) if r.contact == contact]
+        parts = [
+            pushjax.table1_trials(
+                config, pushjax.PAPER_TABLE1[i], num_per_row, jax.random.fold_in(base, i)
+            )
+            for i in idx
+        ]
+        out[contact] = (config, jax.tree.map(lambda *a: jnp.concatenate(a), *parts), idx)
+    return out
+
+
+def _run(batches, block=None):
+    start = time.perf_counter()
+    results = {c: pushjax.run_trials(cfg, tr, block=block) for c, (cfg, tr, _) in batches.items()}
+    return results, time.perf_counter() - start
+
+
+def _counts(batches, results, num_per_row):
+    rows = []
+    for contact, (_, _, idx) in batches.items():
+        res = results[contact]
+        for k, i in enumerate(idx):
+            part = jax.tree.map(lambda a, k=k: a[k * num_per_row : (k + 1) * num_per_row], res)
+            row = pushjax.PAPER_TABLE1[i]
+            rows.append(
+                {"contact": contact, "a_F": row.a_F, "lambda": row.lam, **pushjax.row_summary(part)}
+            )
+    return rows
+
+
+def _simulated_seconds(results):
+    return {c: float(np.sum(np.asarray(r.end_time))) for c, r in results.items()}
+
+
+def _rhs_profile(n=512):
+    """Seconds per evaluation (vmapped over n states) of the parts of one RHS."""
+    out = {}
+    for contact in ("frictionless", "rolling"):
+        config = pushjax.table1_config(contact)
+        push = pushjax.Push([0.0, 5.0], [[0.5, 0.0, 10.0]])
+        obs = pushjax.GHOObserver(config.system, push, 10.0)
+        m = config.order
+        rng = np.random.default_rng(0)
+        x = np.tile(np.array([math.pi / 2, 0.3, 0.5, -0.2])[:m], (n, 1))
+        x = jnp.asarray(x + rng.normal(scale=0.1, size=x.shape))
+        v_F, a_F = jnp.array([0.0, 6.0]), jnp.array([0.0, 10.0])
+        if contact == "frictionless":
+            plant = jax.vmap(
+                lambda y: pushjax.frictionless_vector_field(config.system, y, v_F, a_F)
+            )
+        else:
+            plant = jax.vmap(lambda y: pushjax.rolling_vector_field(config.system, y, v_F, a_F))
+        parts = {
+            "plant_field": plant,
+            "friction_jet": jax.vmap(
+                lambda y: pushjax.friction_jet(config.system, y[-1], 5.0 - y[1] * y[2], y[2])
+            ),
+            "observer_rhs": jax.vmap(lambda y: pushjax.gho_vector_field(obs, 0.1, y, y[0] + 0.01)),
+        }
+        timing = {}
+        for name, fn in parts.items():
+            f = jax.jit(fn)
+            jax.block_until_ready(f(x))
+            best = math.inf
+            for _ in range(5):
+                t0 = time.perf_counter()
+                jax.block_until_ready(f(x))
+                best = min(best, time.perf_counter() - t0)
+            timing[name] = best / n
+        out[contact] = timing
+    return out
+
+
+def _reference(batches, results, count):
+    """Run `count` trials per contact type in NumPy/SciPy; compare with pushjax."""
+    out = {}
+    for contact, (config, trials, idx) in batches.items():
+        t0 = time.perf_counter()
+        model = ReferenceModel(PAPER_HEPTAGON, contact=contact)
+        setup = time.perf_counter() - t0
+        runs = []
+        step = max(1, trials.lam.shape[0] // count)
+        for k in range(0, step * count, step):
+            u0 = float(trials.state0[k, 1])
+            u_hat0 = float(trials.estimate0[k, 1])
+            lam = float(trials.lam[k])
+            a_F = float(trials.push.accelerations[k, 0, 1])
+            t1 = time.perf_counter()
+            ref = reference_trial(model, u0, u_hat0, lam, a_F, rtol=config.rtol, atol=config.atol)
+            wall = time.perf_counter() - t1
+            mine = jax.tree.map(lambda a, k=k: np.asarray(a)[k], results[contact])
+            label = pushjax.TrialOutcome(int(mine.outcome)).label
+            runs.append(
+                {
+                    "trial": k,
+                    "wall_s": wall,
+                    "simulated_s": float(ref["t"][-1]),
+                    "outcome_scipy": ref["outcome"],
+                    "outcome_pushjax": label,
+                    "convergence_time_scipy": ref["convergence_time"],
+                    "convergence_time_pushjax": float(mine.convergence_time),
+                    "rhs_evaluations": ref["evaluations"],
+                }
+            )
+            print(
+                f"  scipy {contact} trial {k}: {wall:.1f} s, {ref['outcome']} vs {label}",
+                flush=True,
+            )
+        out[contact] = {"setup_s": setup, "runs": runs}
+    return out
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--sizes", default="30,180,1000", help="trial counts for throughput")
+    p.add_argument("--reference", type=int, default=2, help="SciPy trials per contact type")
+    p.add_argument("--tighter", type=float, default=1e-9, help="rtol = atol of the check")
+    p.add_argument("--skip-tolerance-check", action="store_true")
+    p.add_argument("--out", default="results/bench_table1")
+    args = p.parse_args(argv)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    report = {
+        "devices": [str(d) for d in jax.devices()],
+        "cpu_count": os.cpu_count(),
+        "load_average_start": os.getloadavg(),
+    }
+    print(f"devices: {report['devices']}, load average {report['load_average_start']}")
+
+    # 1. Table 1: compile, then the 180 trials again after compilation.
+    batches = _table1_batches(30, 0)
+    results, first = _run(batches)
+    results, second = _run(batches)
+    report["table1"] = {
+        "trials": 180,
+        "first_call_s": first,
+        "wall_after_compile_s": second,
+        "compile_s": first - second,
+        "simulated_s": _simulated_seconds(results),
+        "counts": _counts(batches, results, 30),
+        "mean_steps": {c: float(np.mean(np.asarray(r.num_steps))) for c, r in results.items()},
+        "max_steps": {c: int(np.max(np.asarray(r.num_steps))) for c, r in results.items()},
+    }
+    t = report["table1"]
+    print(
+        f"Table 1 (180 trials): compile {t['compile_s']:.1f} s, after compile "
+        f"{t['wall_after_compile_s']:.1f} s; mean steps {t['mean_steps']}",
+        flush=True,
+    )
+
+    # 2. Throughput at several sizes (mixed rows, N/6 per row).
+    throughput = []
+    for size in [int(s) for s in args.sizes.split(",") if s]:
+        per_row = max(1, -(-size // 6))
+        b = _table1_batches(per_row, 1)
+        _, warm = _run(b)
+        res, wall = _run(b)
+        total = 6 * per_row
+        sim = sum(_simulated_seconds(res).values())
+        throughput.append(
+            {
+                "trials": total,
+                "first_call_s": warm,
+                "wall_s": wall,
+                "trials_per_s": total / wall,
+                "simulated_s_per_wall_s": sim / wall,
+            }
+        )
+        print(f"  {total} trials: {wall:.1f} s, {total / wall:.1f} trials/s", flush=True)
+    report["throughput"] = throughput
+
+    # 3. SciPy reference on the same trials.
+    ref = _reference(batches, results, args.reference)
+    report["scipy"] = ref
+    ratios = {}
+    for contact, info in ref.items():
+        wall = sum(r["wall_s"] for r in info["runs"])
+        sim = sum(r["simulated_s"] for r in info["runs"])
+        scipy_per_sim = wall / sim
+        mine_per_sim = t["wall_after_compile_s"] / sum(t["simulated_s"].values())
+        scipy_trials_per_s = len(info["runs"]) / wall
+        ratios[contact] = {
+            "scipy_s_per_simulated_s": scipy_per_sim,
+            "scipy_trials_per_s": scipy_trials_per_s,
+            "pushjax_s_per_simulated_s": mine_per_sim,
+            "speedup_vs_scipy_trials_per_s": (180 / t["wall_after_compile_s"]) / scipy_trials_per_s,
+            "paper_s_per_simulated_s": PAPER_SECONDS_PER_SIMULATED_SECOND[contact],
+            "speedup_vs_paper": PAPER_SECONDS_PER_SIMULATED_SECOND[contact] / mine_per_sim,
+        }
+    report["ratios"] = ratios
+
+    # 4. Solver convergence of the counts: the same trials 10× tighter.
+    if not args.skip_tolerance_check:
+        tight = _table1_batches(30, 0, rtol=args.tighter, atol=args.tighter)
+        res_tight, wall_tight = _run(tight)
+        report["tolerance_check"] = {
+            "rtol_atol": [1e-8, args.tighter],
+            "counts_default": t["counts"],
+            "counts_tighter": _counts(tight, res_tight, 30),
+            "first_call_s_tighter": wall_tight,
+        }
+
+    # 5. What bounds it.
+    report["rhs_profile_s_per_state"] = _rhs_profile()
+    report["load_average_end"] = os.getloadavg()
+
+    lines = [
+        f"devices {report['devices']} (cpu_count {report['cpu_count']}), load average "
+        f"{report['load_average_start']} -> {report['load_average_end']}",
+        f"Table 1, 180 trials: compile {t['compile_s']:.1f} s, wall after compile "
+        f"{t['wall_after_compile_s']:.2f} s (targets 30 s, 5 s)",
+        "throughput: "
+        + ", ".join(f"{r['trials']} trials {r['trials_per_s']:.1f}/s" for r in throughput),
+    ]
+    for contact, r in ratios.items():
+        lines.append(
+            f"{contact}: pushjax {r['pushjax_s_per_simulated_s']:.3g} s per simulated s; "
+            f"SciPy {r['scipy_s_per_simulated_s']:.3g}; paper {r['paper_s_per_simulated_s']:g}; "
+            f"speedup vs SciPy (trials/s) {r['speedup_vs_scipy_trials_per_s']:.1f}x (target 30x), "
+            f"vs paper {r['speedup_vs_paper']:.0f}x"
+        )
+    if "tolerance_check" in report:
+        lines.append("outcome counts at rtol=atol=1e-8 | 10x tighter:")
+        for a, b in zip(
+            report["tolerance_check"]["counts_default"],
+            report["tolerance_check"]["counts_tighter"],
+            strict=True,
+        ):
+            keys = (
+                "successes",
+                "diverged",
+                "left_edge",
+                "separated",
+                "singular",
+                "failed",
+                "near_singular",
+            )
+            lines.append(
+                f"  {a['contact']:12s} a_F={a['a_F']:<4g} lam={a['lambda']:<4g} "
+                + " ".join(f"{k}={a[k]}|{b[k]}" for k in keys)
+            )
+    lines.append(f"RHS profile (s per state): {report['rhs_profile_s_per_state']}")
+    text = "\n".join(lines)
+    print(text)
+    (out / "bench_table1.txt").write_text(text + "\n")
+    (out / "bench_table1.json").write_text(json.dumps(report, indent=2, default=float))
+    print(f"wrote {out}/bench_table1.json, bench_table1.txt")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,93 @@
+"""The friction jet against nested automatic differentiation of `contact_friction`.
+
+The jet's near-field branch differentiates the closed form in the instantaneous centre
+and chains through c = Jv/ω by hand; its far-field branch differentiates the quadrature
+node by node by hand. The reference is plain `jax.jacfwd` (twice) through
+`pushjax.contact_friction`, i.e. through `support_friction` as the plant uses it.
+"""
+
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import pushjax
+from pushjax._cmd_demo import PAPER_HEPTAGON
+from pushjax._friction import FAR_FIELD_RATIO
+
+SYSTEM = pushjax.PushSystem(PAPER_HEPTAGON, edge=0, support_mu=0.3, contact_mu=0.0)
+RADIUS = float(SYSTEM.polygon.circumradius)
+
+
+def _reference(z):
+    def f(z):
+        return jnp.stack(pushjax.contact_friction(SYSTEM, 0.0, z[2], z[0], z[1]))
+
+    return f(z), jax.jacfwd(f)(z), jax.jacfwd(jax.jacfwd(f))(z)
+
+
+@jax.jit
+def _both(z):
+    jet = pushjax.friction_jet(SYSTEM, z[0], z[1], z[2])
+    return (jet.value, jet.jacobian, jet.hessian), _reference(z)
+
+
+# (v_T, v_n, ω): near field, far field, pure translation, both sides of the switch.
+_SPEED = 5.0
+_OMEGA_SWITCH = _SPEED / (FAR_FIELD_RATIO * RADIUS)
+POINTS = [
+    (0.1, 5.0, 0.3),
+    (0.2, -3.0, 2.0),
+    (-1.0, 4.0, -0.8),
+    (0.1, 5.0, 1e-3),
+    (1.0, 5.0, 0.0),
+    (0.0, _SPEED, 1.001 * _OMEGA_SWITCH),
+    (0.0, _SPEED, 0.999 * _OMEGA_SWITCH),
+    (3.0, 0.5, 0.05),
+]
+
+
+@pytest.mark.parametrize("z", POINTS)
+def test_jet_matches_nested_autodiff(z):
+    got, ref = _both(jnp.array(z))
+    for g, r, tol in zip(got, ref, (1e-13, 1e-11, 1e-9), strict=True):
+        g, r = np.asarray(g), np.asarray(r)
+        assert np.all(np.isfinite(g))
+        np.testing.assert_allclose(g, r, rtol=tol, atol=tol * (1.0 + np.max(np.abs(r))))
+
+
+def test_jet_at_rest_is_zero():
+    got, ref = _both(jnp.zeros(3))
+    for g, r in zip(got, ref, strict=True):
+        assert np.all(np.asarray(g) == 0.0)
+        assert np.all(np.asarray(r) == 0.0)
+
+
+def test_hessian_is_symmetric():
+    # Friction is the gradient of the dissipation ∫|v_q| dA, so its derivatives are
+    # fully symmetric (in body coordinates; the contact-frame map is linear).
+    got, _ = _both(jnp.array([0.3, 4.0, 0.02]))  # far field
+    h = np.asarray(got[2])
+    np.testing.assert_allclose(h, np.transpose(h, (0, 2, 1)), atol=1e-9)
+
+
+def test_jet_as_friction_argument_reproduces_the_field():
+    # At its centre, the quadratic model gives the plant's own vector field, and its
+    # first and second derivatives there.
+    x = jnp.array([math.pi / 2, 0.4, 0.3, -0.2])
+    v_F, a_F = jnp.array([0.0, 5.0]), jnp.array([0.0, 10.0])
+    fin = pushjax.finger_in_contact_frame(SYSTEM, x[0], v_F, a_F)
+    jet = pushjax.friction_jet(SYSTEM, x[3], fin.v_Fn - x[1] * x[2], x[2])
+
+    def exact(y):
+        return pushjax.frictionless_vector_field(SYSTEM, y, v_F, a_F)[0]
+
+    def model(y):
+        return pushjax.frictionless_vector_field(SYSTEM, y, v_F, a_F, friction=jet)[0]
+
+    f = jax.jit(lambda y: (exact(y), model(y), jax.jacfwd(exact)(y), jax.jacfwd(model)(y)))
+    e, m, je, jm = f(x)
+    np.testing.assert_allclose(m, e, rtol=1e-13, atol=1e-12)
+    np.testing.assert_allclose(jm, je, rtol=1e-11, atol=1e-10)

@@ -1,0 +1,201 @@
+"""Zimmer's moving-window Newton estimator and the initial-pose solve (`pushjax._newton`).
+
+References: the plant's own simulation (`plant_record`, with events, independent of the
+estimator's window solves) for convergence; finite differences for the Gauss–Newton
+Jacobian; the linearised (Cramér–Rao) covariance for the noisy initial pose.
+
+Compile time dominates, so each contact compiles one batched trial function, shared by
+the tests through `functools.cache`.
+"""
+
+import functools
+import math
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import pushjax
+from pushjax._cmd_demo import PAPER_HEPTAGON
+from pushjax._experiments import Trial, TrialConfig, TrialOutcome
+from pushjax._newton import (
+    NewtonEstimator,
+    NewtonStatus,
+    _trial,
+    initial_pose,
+    window_residual,
+)
+
+# North at 5 cm/s with 10 cm/s² for 0.5 s (the trials stop there; the Jacobian test's
+# window spans the acceleration jump).
+PUSH = pushjax.Push([0.0, 5.0], [[0.5, 0.0, 10.0]])
+DURATION = 0.5
+SETTINGS = dict(window=0.1, stride=0.025, iterations=2)
+NOISE_DEG = 0.5
+
+# (u0, û0): errors of 1–3 cm with ω̂₀ = 0, as in the paper's Table 1. The moving window
+# alone ("estimate") is local: its cases are ones from which the GHO observer also
+# converges (benchmarks/newton_vs_gho.py); the initial pose ("pose") needs no guess.
+POSE_CASES = [(1.0, 2.0), (0.5, -2.5)]
+ESTIMATE_CASES = {
+    "frictionless": [(1.0, -1.0), (-1.5, 0.0), (2.0, 0.5)],
+    "rolling": [(1.0, 2.0), (-1.5, 0.0), (0.0, 2.5)],
+}
+
+
+def _system(contact):
+    mu_c = 0.0 if contact == "frictionless" else math.inf
+    return pushjax.PushSystem(PAPER_HEPTAGON, edge=0, finger_radius=1.0, contact_mu=mu_c)
+
+
+def _state(contact, u):
+    # At rest relative to the finger: n = (0, 1), so s = r π/2, ω = 0 and v_T = v_F·T = 0.
+    return jnp.array([math.pi / 2, u, 0.0, 0.0])[: 4 if contact == "frictionless" else 3]
+
+
+def _trials(contact, pairs):
+    b = len(pairs)
+    return Trial(
+        push=jax.tree.map(lambda a: jnp.broadcast_to(a, (b, *a.shape)), PUSH),
+        state0=jnp.stack([_state(contact, u) for u, _ in pairs]),
+        estimate0=jnp.stack([_state(contact, uh) for _, uh in pairs]),
+        lam=jnp.full(b, 10.0),
+        key=jnp.zeros((b, 2), jnp.uint32),
+    )
+
+
+@functools.cache
+def _run_batch(contact):
+    """All trial cases of one contact, run in vmapped pairs (one compile per contact).
+
+    Lanes: the pose cases, the estimate cases (padded to an even count), then a case
+    with a NaN initial estimate beside a copy of the first estimate case, so that one
+    pair of the vmapped batch holds a failing trial.
+    """
+    config = TrialConfig(_system(contact), duration=DURATION)
+    pose, est = POSE_CASES, ESTIMATE_CASES[contact]
+    pairs = pose + est
+    pairs = pairs + [est[0]] * (len(pairs) % 2) + [(est[0][0], math.nan), est[0]]
+    use_pose = np.array([True] * len(pose) + [False] * (len(pairs) - len(pose)))
+    trials = _trials(contact, pairs)
+
+    @eqx.filter_jit
+    def run(trials, use_pose):
+        def pair(block):
+            return jax.vmap(lambda tr, p: _trial(config, tr, p, **SETTINGS))(*block)
+
+        blocks = jax.tree.map(lambda a: a.reshape(-1, 2, *a.shape[1:]), (trials, use_pose))
+        out = jax.lax.map(pair, blocks)
+        return jax.tree.map(lambda a: a.reshape(-1, *a.shape[2:]), out)
+
+    result, details = run(trials, jnp.asarray(use_pose))
+    return pairs, use_pose, jax.tree.map(np.asarray, result), jax.tree.map(np.asarray, details)
+
+
+@pytest.mark.parametrize("contact", ["frictionless", "rolling"])
+def test_converges_on_noise_free_data(contact):
+    pairs, use_pose, result, details = _run_batch(contact)
+    cases = len(POSE_CASES) + len(ESTIMATE_CASES[contact])
+    for k in range(cases):
+        label = f"{contact} u0={pairs[k][0]} û0={pairs[k][1]} pose={use_pose[k]}"
+        assert result.outcome[k] == TrialOutcome.CONVERGED, label
+        assert details.status[k] == NewtonStatus.OK, label
+        assert result.final_error[k] < 1e-5, label
+        # The first fit lands at the end of the first window (0.1 s); with the initial
+        # pose it is already converged there.
+        limit = 0.1 + 2 * SETTINGS["stride"] if use_pose[k] else 0.45
+        assert result.convergence_time[k] <= limit, label
+    # The initial pose (solved on the first window for every lane) on exact data, to
+    # the accuracy of the plant's own solve (rtol = atol = 1e-8; early in the push
+    # ∂s/∂u₀ grows only like t², so this is ~1e-6 cm in u₀).
+    u0 = np.array([u for u, _ in pairs[:cases]])
+    np.testing.assert_allclose(details.pose.u[:cases], u0, atol=1e-5)
+    assert np.all(details.pose.status[:cases] == NewtonStatus.OK)
+
+
+@pytest.mark.parametrize("contact", ["frictionless", "rolling"])
+def test_failed_trial_does_not_poison_its_vmapped_neighbour(contact):
+    pairs, _, result, details = _run_batch(contact)
+    cases = len(POSE_CASES) + len(ESTIMATE_CASES[contact])
+    bad, twin, first = len(pairs) - 2, len(pairs) - 1, len(POSE_CASES)
+    assert bad % 2 == 0 and bad >= cases  # the NaN lane and its twin share one pair
+    assert result.outcome[bad] == TrialOutcome.FAILED
+    assert details.status[bad] & NewtonStatus.FAILED
+    for leaf in jax.tree.leaves((result, details)):
+        if np.issubdtype(leaf.dtype, np.floating):
+            assert not np.any(np.isnan(leaf))
+    # The twin (beside the NaN lane) equals the same trial in another pair.
+    for name in ("u_hat", "omega_hat", "v_T_hat", "convergence_time"):
+        np.testing.assert_array_equal(getattr(result, name)[twin], getattr(result, name)[first])
+
+
+def test_window_jacobian_matches_finite_differences():
+    system = _system("frictionless")
+    # Tight tolerances, so that central differences of the adaptive solve are smooth.
+    est = NewtonEstimator(system, PUSH, window=0.05, stride=0.01, rtol=1e-12, atol=1e-12)
+    j = 920  # t = 0.46 s: the window spans the acceleration jump at 0.5 s
+    x0 = jnp.array([1.70, 0.8, 0.9, -0.3])
+    s = jnp.zeros(est.window + 1)
+    valid = jnp.ones(est.window + 1, bool)
+
+    def residual(x):
+        r = window_residual(est, x, j, s, valid)[0]
+        return r, r
+
+    # One compiled function gives both the residual and its Jacobian.
+    both = jax.jit(jax.jacfwd(residual, has_aux=True))
+    jac = both(x0)[0]
+    h = 1e-5
+    fd = [(both(x0 + h * e)[1] - both(x0 - h * e)[1]) / (2 * h) for e in jnp.eye(4)]
+    fd = jnp.stack(fd, axis=1)
+    scale = jnp.max(jnp.abs(jac), axis=0)
+    assert jnp.all(scale > 0)
+    np.testing.assert_allclose(jac / scale, fd / scale, atol=1e-6)
+
+
+def test_initial_pose_noise_matches_linearised_covariance():
+    """Rolling contact, u₀ = 1 cm, σ = 0.5°: z = (û₀ - u₀)/σ̂_u over seeds is ~N(0, 1)."""
+    system = _system("rolling")
+    est = NewtonEstimator(system, PUSH, window=0.1)
+    pairs, _, result, _ = _run_batch("rolling")
+    k = len(POSE_CASES)  # an exact trajectory from u₀ = 1 (the first estimate case)
+    u0 = pairs[k][0]
+    s_true = jnp.asarray(result.s[k, : est.window + 1])
+    r = float(system.finger_radius)
+    seeds = 32
+    noise = jax.random.normal(jax.random.key(0), (seeds, s_true.shape[0]))
+    sigma = jnp.concatenate([jnp.zeros(1), jnp.full(seeds, r * math.radians(NOISE_DEG))])
+    noise = jnp.concatenate([jnp.zeros((1, s_true.shape[0])), noise])
+
+    @eqx.debug.assert_max_traces(max_traces=1)
+    def solve(s):
+        return initial_pose(est, s, starts=4)
+
+    poses = jax.jit(lambda n, sd: jax.lax.map(solve, s_true + sd[:, None] * n))(noise, sigma)
+    assert abs(float(poses.u[0]) - u0) < 1e-6
+    assert np.all(np.asarray(poses.status[1:]) == NewtonStatus.OK)
+    z = np.asarray((poses.u[1:] - u0) / poses.u_std[1:])
+    assert abs(z.mean()) < 6 / math.sqrt(seeds)
+    # The sample standard deviation of N(0, 1) over 32 draws: 1 ± 0.13 (one sigma).
+    assert 0.5 < z.std() < 1.6
+    # The noise bound itself: every error within 6 standard errors.
+    assert np.all(np.abs(z) < 6)
+
+
+def test_rejects_bad_settings():
+    system = _system("frictionless")
+    with pytest.raises(ValueError, match="window"):
+        NewtonEstimator(system, PUSH, window=0.0005)
+    with pytest.raises(ValueError, match="stride"):
+        NewtonEstimator(system, PUSH, window=0.05, stride=0.1)
+    with pytest.raises(ValueError, match="iterations"):
+        NewtonEstimator(system, PUSH, iterations=0)
+    with pytest.raises(ValueError, match="contact"):
+        NewtonEstimator(pushjax.PushSystem(PAPER_HEPTAGON, contact_mu=0.3), PUSH)
+    with pytest.raises(ValueError, match="contact"):
+        NewtonEstimator(system, PUSH, contact="sliding")
+    assert NewtonStatus(NewtonStatus.DIVERGED | NewtonStatus.OUTSIDE_EDGE).label == (
+        "outside_edge|diverged"
+    )

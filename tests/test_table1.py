@@ -1,0 +1,194 @@
+"""Observer trials end to end: zero gain, convergence rate, outcomes, sharding, the CLI.
+
+Compilation dominates, so the tests share one batch of 8 rolling trials (one compile),
+and the CLI test runs rolling rows with 2 trials each: again 8 trials, the same shapes
+and settings, so the same compiled function. The frictionless variant gets one batch
+of its own.
+"""
+
+import json
+import math
+import os
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import pushjax
+from pushjax._cli import main
+
+# Trial 0: zero gain from a 0.4 cm error. Trials 1-7: small errors from random points.
+SMALL_ERRORS = [0.04, -0.04, 0.05, -0.05, 0.03, -0.03, 0.045]
+
+
+def _batch(contact, seed):
+    config = pushjax.table1_config(contact)
+    rng = np.random.default_rng(seed)
+    u0 = np.concatenate([[0.3], rng.uniform(-1.0, 1.0, size=7)])
+    u_hat0 = u0 + np.array([0.4, *SMALL_ERRORS])
+    lam = np.array([0.0] + [10.0] * 7)
+    push = pushjax.Push([0.0, 5.0], [[0.5, 0.0, 0.0]])
+    pushes = jax.tree.map(lambda a: jnp.broadcast_to(a, (8, *a.shape)), push)
+    keys = np.zeros((8, 2), np.uint32)
+    trials = pushjax.make_trials(config, pushes, u0, u_hat0, lam, keys)
+    return config, push, trials, pushjax.run_trials(config, trials)
+
+
+@pytest.fixture(scope="module")
+def rolling():
+    return _batch("rolling", 0)
+
+
+@pytest.fixture(scope="module")
+def frictionless():
+    return _batch("frictionless", 1)
+
+
+def _open_loop(config, push, trials, result, i):
+    x0 = np.asarray(trials.estimate0[i])
+    if config.order == 3:  # rolling: v_T from no slip, as initial_state does
+        x0 = np.asarray(pushjax.initial_state(config.system, push, x0[1], math.pi / 2))
+    traj = pushjax.simulate(config.system, push, jnp.asarray(x0), 1.5, num_samples=1501)
+    valid = np.asarray(traj.valid) & np.asarray(result.valid[i])
+    return traj, valid
+
+
+@pytest.mark.parametrize("variant", ["rolling", "frictionless"])
+def test_zero_gain_reproduces_the_open_loop_simulation(variant, request):
+    config, push, trials, result = request.getfixturevalue(variant)
+    traj, valid = _open_loop(config, push, trials, result, 0)
+    assert valid.sum() > 100
+    for mine, ref in [
+        (result.u_hat[0], traj.u),
+        (result.omega_hat[0], traj.omega),
+        (result.v_T_hat[0], traj.v_T),
+        (result.s_hat[0], traj.s),
+    ]:
+        np.testing.assert_allclose(np.asarray(mine)[valid], np.asarray(ref)[valid], atol=1e-6)
+    # The plant part of the same solve reproduces it as well, from the true state.
+    assert int(result.observer_status[0]) & int(pushjax.GHOStatus.FAILED) == 0
+
+
+def _decay_rates(result, window=(0.02, 0.4)):
+    """Per-trial decay rate of the error envelope max|û - u| over [t, t + 20 ms]."""
+    t = np.asarray(result.t[0])
+    rates = []
+    for i in range(1, 8):
+        err = np.abs(np.asarray(result.u_hat[i]) - np.asarray(result.u[i]))
+        valid = np.asarray(result.valid[i])
+
+        def envelope(t0):
+            sel = (t >= t0) & (t <= t0 + 0.02) & valid
+            return err[sel].max() if sel.any() else np.nan
+
+        e0, e1 = envelope(window[0]), envelope(window[1])
+        if np.isfinite(e0) and np.isfinite(e1) and e1 > 0:
+            rates.append(math.log(e0 / e1) / (window[1] - window[0]))
+    return np.array(rates)
+
+
+@pytest.mark.parametrize("variant", ["rolling", "frictionless"])
+def test_small_errors_decay_at_least_at_the_theory_rate(variant, request):
+    # GHO (1992), Theorem 4 of the paper: |x̂ - x| <= k(λ) exp(-λ t / 3) |x̂(0) - x(0)|.
+    # Over the trials (different u₀ and error signs), the mean rate minus six standard
+    # errors must beat λ/3: a statistical bound, not one lucky draw.
+    _, _, _, result = request.getfixturevalue(variant)
+    rates = _decay_rates(result)
+    assert rates.size >= 5
+    lam = 10.0
+    bound = rates.mean() - 6.0 * rates.std(ddof=1) / math.sqrt(rates.size)
+    assert bound > lam / 3, rates
+
+
+def test_outcomes_are_exclusive_and_counted(rolling):
+    _, _, _, result = rolling
+    summary = pushjax.row_summary(result)
+    outcome_keys = ["successes", "diverged", "left_edge", "separated", "singular", "failed"]
+    assert sum(summary[k] for k in outcome_keys) == summary["tests"] == 8
+    conv = np.asarray(result.converged)
+    assert np.all(np.isfinite(np.asarray(result.convergence_time)[conv]))
+    assert np.all(np.isinf(np.asarray(result.convergence_time)[~conv]))
+    for name in ("u_hat", "omega_hat", "v_T_hat", "u", "omega"):
+        assert np.all(np.isfinite(np.asarray(getattr(result, name))))
+
+
+_SHARDED = textwrap.dedent(
+    """
+    import json, sys
+    import jax, jax.numpy as jnp, numpy as np
+    import pushjax
+    sys.path.insert(0, {tests!r})
+    from test_table1 import _batch
+    assert len(jax.devices()) == 4, jax.devices()
+    config, push, trials, result = _batch("rolling", 0)
+    print(json.dumps({{k: np.asarray(getattr(result, k)).tolist() for k in
+        ("outcome", "convergence_time", "u_hat", "final_error", "num_steps")}}))
+    """
+)
+
+
+def test_sharded_run_matches_one_device(rolling):
+    _, _, _, result = rolling
+    env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=4")
+    code = _SHARDED.format(tests=str(Path(__file__).parent))
+    out = subprocess.run(
+        [sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=900
+    )
+    assert out.returncode == 0, out.stderr[-3000:]
+    sharded = json.loads(out.stdout.strip().splitlines()[-1])
+    np.testing.assert_array_equal(sharded["outcome"], np.asarray(result.outcome))
+    np.testing.assert_array_equal(sharded["num_steps"], np.asarray(result.num_steps))
+    np.testing.assert_allclose(sharded["u_hat"], np.asarray(result.u_hat), rtol=0, atol=1e-10)
+    ct = np.asarray(result.convergence_time)
+    np.testing.assert_allclose(np.asarray(sharded["convergence_time"], float), ct, atol=1e-10)
+
+
+def test_cli_table1_json_and_files(rolling, tmp_path, capsys):
+    rc = main(["table1", "--contact", "rolling", "--trials", "2", "--json", "--out", str(tmp_path)])
+    assert rc == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert len(doc["rows"]) == 4
+    keys = {"contact", "a_F", "lambda", "estimator", "tests", "successes", "mean_time"}
+    keys |= {"left_edge", "separated", "cone_broken", "singular", "near_singular", "diverged"}
+    for row in doc["rows"]:
+        assert keys <= set(row)
+        assert row["contact"] == "rolling" and row["estimator"] == "gho" and row["tests"] == 2
+    assert {"choices", "settings"} <= set(doc)
+    for name in ("table1.csv", "table1.json", "table1.png"):
+        assert (tmp_path / name).stat().st_size > 0
+    assert json.loads((tmp_path / "table1.json").read_text())["rows"] == doc["rows"]
+
+
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["table1", "--trials", "0"], "--trials"),
+        (["table1", "--noise", "-1"], "--noise"),
+        (["table1", "--rtol", "0"], "--rtol"),
+        (["table1", "--estimator", "kalman"], "invalid choice"),
+        (["figure1", "--u0", "9"], "--u0"),
+    ],
+)
+def test_cli_bad_options_exit_2_with_one_line(argv, message, capsys):
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and message in err and err.startswith("pushjax")
+
+
+def test_cli_newton_unavailable_is_one_line(capsys):
+    import importlib
+
+    try:
+        has_newton = hasattr(importlib.import_module("pushjax._newton"), "newton_trial")
+    except ImportError:
+        has_newton = False
+    if has_newton:
+        pytest.skip("pushjax._newton.newton_trial exists")
+    assert main(["table1", "--estimator", "newton", "--trials", "1"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "newton estimator not available" in err
