@@ -9,6 +9,7 @@ import jax as _jax
 _jax.config.update("jax_enable_x64", True)
 
 from ._batch import stack as stack
+from ._cmd_demo import PAPER_HEPTAGON as PAPER_HEPTAGON
 from ._dynamics import ContactForce as ContactForce
 from ._dynamics import Mode as Mode
 from ._dynamics import contact_frame as contact_frame
@@ -125,5 +126,29 @@ from ._newton import newton_step as newton_step
 from ._newton import newton_trial as newton_trial
 from ._newton import newton_trial_details as newton_trial_details
 from ._newton import window_residual as window_residual
+
+# isort: split
+
+# Force sensor, recordings and calibration.
+from ._calibration import CALIBRATION_PARAMETERS as CALIBRATION_PARAMETERS
+from ._calibration import CalibrationResult as CalibrationResult
+from ._calibration import LevenbergMarquardtState as LevenbergMarquardtState
+from ._calibration import calibrate as calibrate
+from ._calibration import levenberg_marquardt as levenberg_marquardt
+from ._calibration import synthetic_recording as synthetic_recording
+from ._finger_path import canonical_push as canonical_push
+from ._finger_path import push_from_positions as push_from_positions
+from ._force_sensor import ForceSensor as ForceSensor
+from ._force_sensor import contact_angle as contact_angle
+from ._force_sensor import finger_force as finger_force
+from ._force_sensor import sensor_force as sensor_force
+from ._force_sensor import sensor_from_arrays as sensor_from_arrays
+from ._force_sensor import sensor_reading as sensor_reading
+from ._recording import RECORDING_COLUMNS as RECORDING_COLUMNS
+from ._recording import Recording as Recording
+from ._recording import RecordingError as RecordingError
+from ._recording import check_recording as check_recording
+from ._recording import read_recording as read_recording
+from ._recording import write_recording as write_recording
 
 __version__ = "0.1.0"

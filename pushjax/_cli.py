@@ -19,6 +19,8 @@ COMMANDS = [
     "pushjax._cmd_simulate",
     "pushjax._cmd_demo",
     "pushjax._cmd_observability",
+    "pushjax._cmd_record",
+    "pushjax._cmd_calibrate",
     "pushjax._cmd_table1",
     "pushjax._cmd_figure1",
 ]
