@@ -15,7 +15,7 @@ order that gave full rank), and the state where it occurs.
 for u at five points of the edge and w = v_T - v_FT ∈ {±V, ±V/2} (v_FT = 0,
 v_FN = -V, the finger pushing along N), the values of ω in |ω| <= 4V/ρ where the
 determinant of the scaled ∂Φ/∂x changes sign. For μ = 0 they are compared with the
-closed form det ∝ ω² Q(u, ω, w) (docs/observability.md): singular at ω = 0 (a
+closed form det ∝ ω² Q(u, ω, w) (the README, "Observability"): singular at ω = 0 (a
 double root, no sign change) and on the two cones w = λ±(u) ω (in brackets). Also
 the GHO rank at ω = 0, v_T = v_FT, where the paper's pushes start.
 

@@ -77,6 +77,7 @@ import diffrax
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+import optimistix as optx
 
 from ._angle_sensor import AngleSensor
 from ._dynamics import contact_frame, frictionless_vector_field, rolling_vector_field
@@ -106,6 +107,7 @@ __all__ = [
 ]
 
 CONTACTS = ("frictionless", "rolling")
+SOLVERS = ("projected", "optimistix")
 
 
 class NewtonStatus(enum.IntFlag):
@@ -162,6 +164,13 @@ class NewtonEstimator(eqx.Module):
       0.1 s window has spurious minima far off the edge (u at twice the edge length,
       v_T at tens of cm/s) that fit it to 1e-4 cm.
     - `rtol`, `atol`, `max_steps`: the diffrax settings of the window solves.
+    - `solver`: the window's Levenberg–Marquardt steps. `"projected"` (default): the
+      projected, Marquardt-scaled steps described in the module docstring, every
+      candidate kept in the search box. `"optimistix"`: `optimistix.LevenbergMarquardt`
+      (trust-region damping, QR solves), stepped `iterations + 1` times per window by
+      its own `init`/`step` (so the count may be traced and the loop stays fixed-shape),
+      with the result projected on the box only at the end of each window; the initial
+      pose (`initial_pose`) always uses the projected steps, whose Jacobian it needs.
     """
 
     system: PushSystem
@@ -179,6 +188,7 @@ class NewtonEstimator(eqx.Module):
     rtol: float = eqx.field(static=True)
     atol: float = eqx.field(static=True)
     max_steps: int = eqx.field(static=True)
+    solver: str = eqx.field(static=True)
 
     def __init__(
         self,
@@ -198,6 +208,7 @@ class NewtonEstimator(eqx.Module):
         rtol: float = 1e-8,
         atol: float = 1e-8,
         max_steps: int = 256,
+        solver: str = "projected",
     ):
         sample_rate = _positive(sample_rate, "newton.sample_rate")
         w = round(_positive(window, "newton.window") * sample_rate)
@@ -234,6 +245,8 @@ class NewtonEstimator(eqx.Module):
                 )
         if contact not in CONTACTS:
             raise ValueError(f"newton.contact: must be one of {CONTACTS}, got {contact!r}")
+        if solver not in SOLVERS:
+            raise ValueError(f"newton.solver: must be one of {SOLVERS}, got {solver!r}")
         self.system = system
         self.push = push
         self.damping = jnp.asarray(_positive(damping, "newton.damping"))
@@ -255,6 +268,7 @@ class NewtonEstimator(eqx.Module):
         self.rtol = _positive(rtol, "newton.rtol")
         self.atol = _positive(atol, "newton.atol")
         self.max_steps = int(max_steps)
+        self.solver = solver
 
     @property
     def order(self) -> int:
@@ -395,6 +409,47 @@ def _levenberg_marquardt(residual, p0: Array, damping, iterations: int, project)
     return p, r, J, aux, ok, lam, accepted
 
 
+def _optimistix_levenberg_marquardt(residual, p0: Array, iterations, project):
+    """`iterations` steps of `optimistix.LevenbergMarquardt` on `½|r(p)|²` from `p0`.
+
+    Driven by the solver's own `init`/`step` inside a `fori_loop`, so `iterations` may
+    be traced (the first window takes more) and every lane of a vmapped batch does the
+    same work. Each optimistix step evaluates one candidate (the first, `p0` itself),
+    so `iterations + 1` steps match `_levenberg_marquardt`'s evaluations. The
+    Jacobian is forward-mode (`options={"jac": "fwd"}`), through the window's diffrax
+    solve. Returns `(p, r, aux, ok, accepted)` at the last accepted point, projected
+    on the search box.
+    """
+    solver = optx.LevenbergMarquardt(rtol=1e-12, atol=1e-12)
+    options = {"jac": "fwd"}
+    tags = frozenset()
+
+    def fn(p, args):
+        del args
+        r, (aux, ok) = residual(p)
+        # A failed window solve gives zero states: a large residual, never a NaN.
+        return r, (aux, ok)
+
+    # As optimistix's own loop does: closure-convert `fn`, so that the Jacobian's jaxpr
+    # in the solver state is static and the same at every step; carry only the arrays.
+    fn = eqx.filter_closure_convert(fn, p0, None)
+    f_struct, aux_struct = jax.eval_shape(lambda p: fn(p, None), p0)
+    state = solver.init(fn, p0, None, options, f_struct, aux_struct, tags)
+    dynamic, static = eqx.partition(state, eqx.is_array)
+
+    def body(i, carry):
+        y, dynamic = carry
+        y, st, _ = solver.step(fn, y, None, options, eqx.combine(dynamic, static), tags)
+        return y, eqx.filter(st, eqx.is_array)
+
+    y, dynamic = jax.lax.fori_loop(0, iterations + 1, body, (p0, dynamic))
+    state = eqx.combine(dynamic, static)
+    p = project(y)
+    p = jnp.where(jnp.all(jnp.isfinite(p)), p, p0)
+    r, (aux, ok) = residual(p)
+    return p, r, aux, ok, state.num_accepted_steps.astype(jnp.int32)
+
+
 class NewtonState(NamedTuple):
     """The estimator's state between windows (`newton_step` maps one to the next).
 
@@ -467,13 +522,16 @@ def newton_step(
     def project(x):
         return _project(est, x, t_j)
 
-    _, r, _, states, ok, lam, accepted = _levenberg_marquardt(
-        residual,
-        project(start),
-        state.damping,
-        est.iterations if iterations is None else iterations,
-        project,
-    )
+    iterations = est.iterations if iterations is None else iterations
+    if est.solver == "optimistix":
+        _, r, states, ok, accepted = _optimistix_levenberg_marquardt(
+            residual, project(start), iterations, project
+        )
+        lam = state.damping  # optimistix keeps its trust region inside each window
+    else:
+        _, r, _, states, ok, lam, accepted = _levenberg_marquardt(
+            residual, project(start), state.damping, iterations, project
+        )
     rms = jnp.sqrt(jnp.sum(r**2) / jnp.maximum(jnp.sum(valid), 1))
     # A NaN measurement marked valid leaves the fit undefined but the propagation fine.
     fit_ok = ok & jnp.isfinite(rms)
@@ -712,6 +770,7 @@ def _trial(
     first_iterations: int = 10,
     pose_starts: int = 8,
     pose_iterations: int = 10,
+    solver: str = "projected",
 ) -> tuple[TrialResult, NewtonDetails]:
     # `use_pose` may be traced: both starts are computed and one is selected.
     sensor = config.sensor if config.sensor is not None else AngleSensor(noise=0.0)
@@ -724,6 +783,7 @@ def _trial(
         first_iterations=first_iterations,
         sample_rate=sensor.rate,
         contact=config.contact,
+        solver=solver,
     )
     est = eqx.tree_at(lambda e: e.push, est, trial.push)
     record = plant_record(config, trial)
@@ -773,8 +833,8 @@ def newton_trial(config: TrialConfig, trial: Trial, **settings) -> TrialResult:
 
     `settings` (keyword-only, static):
 
-    - `window`, `stride`, `iterations`, `first_iterations`: see `NewtonEstimator`
-      (0.1 s, 0.02 s, 2, 10).
+    - `window`, `stride`, `iterations`, `first_iterations`, `solver`: see
+      `NewtonEstimator` (0.1 s, 0.02 s, 2, 10, `"projected"`).
     - `initial`: `"pose"` (default) starts the first window from the initial pose
       solved on that window's samples (`initial_pose`, which assumes the push starts
       with the object at rest relative to the finger), with `pose_starts` grid
@@ -784,6 +844,6 @@ def newton_trial(config: TrialConfig, trial: Trial, **settings) -> TrialResult:
 
     Pure and single-sample: vmap it over trials (`pushjax.run_trials(...,
     estimator="newton")` does). On CPU, `jax.lax.map` over trials runs several times
-    faster than `jax.vmap` (see `docs/newton.md`).
+    faster than `jax.vmap`.
     """
     return newton_trial_details(config, trial, **settings)[0]

@@ -199,3 +199,46 @@ def test_rejects_bad_settings():
     assert NewtonStatus(NewtonStatus.DIVERGED | NewtonStatus.OUTSIDE_EDGE).label == (
         "outside_edge|diverged"
     )
+
+
+@pytest.mark.parametrize("solver", ["projected", "optimistix"])
+def test_window_fit_recovers_the_simulated_state(solver):
+    """One window of exact contact samples from `pushjax.simulate` (not the estimator's
+    own window solve), fitted from a warm-start-sized guess (0.1 cm, 0.1 rad/s, 0.1
+    cm/s off): the state at the window's end is the simulated one, with either solver.
+    The bounds follow the window's conditioning: over 0.1 s the cost valley is very
+    flat along v_T (measured after 20 steps: |Δv_T| 7e-3 projected, 1e-4 optimistix;
+    after 2 steps the projected steps are far ahead, 2e-4 against 2e-2 in u)."""
+    system = _system("frictionless")
+    est = NewtonEstimator(
+        system,
+        PUSH,
+        window=0.1,
+        iterations=20,
+        solver=solver,
+        damping=1e-3,
+        rtol=1e-11,
+        atol=1e-11,
+    )
+    x0 = pushjax.initial_state(system, PUSH, 0.5, math.pi / 2)
+    n = 301  # t = 0 .. 0.15 s at 2000 Hz, the estimator's sample times
+    traj = pushjax.simulate(
+        system, PUSH, x0, (n - 1) / 2000.0, num_samples=n, rtol=1e-12, atol=1e-12
+    )
+    states = np.stack([traj.s, traj.u, traj.omega, traj.v_T], axis=1)
+    j, w = 100, est.window
+    guess = jnp.asarray(states[j] + np.array([0.0, 0.1, 0.1, 0.1]))
+    state = pushjax.newton_init(est, guess)._replace(index=jnp.asarray(j, jnp.int32))
+    window = jnp.asarray(traj.s[j : j + w + 1])
+    new, _ = jax.jit(lambda st, s: pushjax.newton_step(est, st, s, jnp.ones(w + 1, bool)))(
+        state, window
+    )
+    err = np.abs(np.asarray(new.estimate) - states[j + w])
+    assert int(new.status) == NewtonStatus.OK
+    assert float(new.cost) < 3e-6, (solver, float(new.cost))
+    assert np.all(err < [1e-5, 1e-3, 1e-3, 1e-2]), (solver, err)
+
+
+def test_rejects_unknown_solver():
+    with pytest.raises(ValueError, match="newton.solver"):
+        NewtonEstimator(_system("frictionless"), PUSH, solver="bfgs")

@@ -6,7 +6,7 @@ References used here, each independent of the code under test:
 - the paper's closed-form differentials (proof of Theorem 3, Section 4);
 - pushjax's simulator fields (`pushjax._dynamics`) and its contact frame for the
   observability fields and the erratum;
-- closed forms of det ∂Φ/∂x (derived with sympy, see docs/observability.md).
+- closed forms of det ∂Φ/∂x (derived with sympy, see the README, "Observability").
 """
 
 import functools
@@ -352,7 +352,7 @@ def test_rolling_and_sliding_have_full_rank(kind):
 
 
 def _gho_det_frictionless(r, d, rho, x, printed=False):
-    """det ∂Φ/∂(s, u, ω, v_T), μ = 0, from sympy (docs/observability.md)."""
+    """det ∂Φ/∂(s, u, ω, v_T), μ = 0, from sympy (the README, "Observability")."""
     _, u, w, vT, vFT, vFN = x
     c, z = r + d, vT - vFT
     q = (
