@@ -180,15 +180,15 @@ def test_cli_bad_options_exit_2_with_one_line(argv, message, capsys):
     assert len(err.splitlines()) == 1 and message in err and err.startswith("pushjax")
 
 
-def test_cli_newton_unavailable_is_one_line(capsys):
-    import importlib
-
-    try:
-        has_newton = hasattr(importlib.import_module("pushjax._newton"), "newton_trial")
-    except ImportError:
-        has_newton = False
-    if has_newton:
-        pytest.skip("pushjax._newton.newton_trial exists")
-    assert main(["table1", "--estimator", "newton", "--trials", "1"]) == 2
-    err = capsys.readouterr().err.strip()
-    assert len(err.splitlines()) == 1 and "newton estimator not available" in err
+def test_cli_figure1_writes_the_figures(tmp_path, capsys):
+    """`pushjax figure1` (short horizon): both figures and a summary consistent with the
+    requested initial error, in the folder asked for."""
+    out = tmp_path / "fig"
+    assert main(["figure1", "--duration", "0.2", "--error", "2.0", "--out", str(out)]) == 0
+    for name in ("figure1.png", "figure4.png", "figure1.json"):
+        assert (out / name).stat().st_size > 0
+    summary = json.loads((out / "figure1.json").read_text())
+    assert summary["contact"] == "rolling" and summary["duration"] == 0.2
+    assert abs(summary["u_hat0"] - summary["u0"] - 2.0) < 1e-12
+    assert summary["outcome"] in {o.label for o in pushjax.TrialOutcome}
+    assert math.isfinite(summary["final_error"])
