@@ -73,6 +73,7 @@ from ._angle_sensor import AngleSensor as AngleSensor
 from ._angle_sensor import held_sample as held_sample
 from ._angle_sensor import measure_angles as measure_angles
 from ._angle_sensor import sample_times as sample_times
+from ._experiments import ESCAPE_EDGES as ESCAPE_EDGES
 from ._experiments import PAPER_TABLE1 as PAPER_TABLE1
 from ._experiments import PlantRecord as PlantRecord
 from ._experiments import Table1Row as Table1Row

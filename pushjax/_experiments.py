@@ -30,11 +30,13 @@ singular set of $\partial\Phi/\partial x$, where it is undefined: a terminal eve
 its integral $I_{\text{guard}}$, see `pushjax.GHOObserver`), `LEFT_EDGE` and
 `SEPARATED` (the *true* contact left the edge or lost contact before the horizon: the
 trial does not count as a success even if the estimate had converged), then
-`CONVERGED` or `DIVERGED`. Converged means $|\hat u - u| <$
-`tolerance` from some time on until the horizon; the convergence time is the first
+`CONVERGED` or `DIVERGED`. An observer whose estimate $\hat u$ runs more than
+`ESCAPE_EDGES` edge lengths off the contact edge is stopped there and is `DIVERGED`
+(flag `ESCAPED`): left alone it runs off to infinity in finite time. Converged means
+$|\hat u - u| <$ `tolerance` from some time on until the horizon; the convergence time is the first
 such time (the last crossing of the tolerance, interpolated linearly between samples).
 Flags beside the outcome: `cone_broken`, and the observer's `GHOStatus`
-(`NEAR_SINGULAR`, `GUARDED`, `FAILED`).
+(`NEAR_SINGULAR`, `GUARDED`, `ESCAPED`, `FAILED`).
 
 **The Newton estimator.** `run_trials(..., estimator="newton")` calls
 `pushjax._newton.newton_trial` if that module defines it, with the same signature and
@@ -75,6 +77,7 @@ from ._system import PushSystem
 from ._types import Array
 
 __all__ = [
+    "ESCAPE_EDGES",
     "PAPER_TABLE1",
     "PlantRecord",
     "Table1Row",
@@ -116,7 +119,7 @@ class _Plant(enum.IntEnum):
     LEFT_EDGE = 1
     SEPARATED = 2
     FAILED = 3
-    STOPPED = 4  # the record ends early because the observer stopped (SINGULAR)
+    STOPPED = 4  # the record ends early because the observer stopped (SINGULAR, ESCAPED)
 
 
 class TrialConfig(eqx.Module):
@@ -330,6 +333,19 @@ def _violation(config: TrialConfig, x, force) -> Array:
 
 _TINY = 1e-30  # the guard integral is exactly 0 until σ drops below its threshold
 
+#: The observer is stopped (`GHOStatus.ESCAPED`, outcome `diverged`) once its estimate
+#: û is more than this many edge lengths beyond an end of the contact edge: it has left
+#: the model's domain and, left alone, runs off to infinity in finite time (measured:
+#: û from -1.9 to -93 cm in 70 ms), which exhausts the solver's steps.
+ESCAPE_EDGES = 2.0
+
+
+def _escape(config: TrialConfig, u_hat) -> Array:
+    """< 0 while û is within `ESCAPE_EDGES` edge lengths of the contact edge (cm)."""
+    sys = config.system
+    length = sys.u_hi - sys.u_lo
+    return jnp.abs(u_hat - 0.5 * (sys.u_lo + sys.u_hi)) - (0.5 + ESCAPE_EDGES) * length
+
 
 def _below(sigma, threshold) -> Array:
     """`(1 - σ/θ)₊²`: zero unless σ < θ, C¹ (a smooth indicator to integrate)."""
@@ -352,21 +368,32 @@ def _full_state(config: TrialConfig, push: Push, t, x) -> Array:
     return jnp.concatenate([x, v_T[None]])
 
 
-def _conditions(config: TrialConfig, push: Push, n: int, guard_index, t, y) -> Array:
+def _conditions(
+    config: TrialConfig, push: Push, n: int, guard_index, t, y, observer: bool = False
+) -> Array:
     """Terminal conditions, each < 0 while the trial runs: the plant's validity
-    (`_violation`) and, for the plain GHO, its guard integral at `y[guard_index]`
-    becoming positive (σ reached `singular`)."""
+    (`_violation`, indices 0-2), with `observer` the estimate escaping (`_escape`,
+    index 3, û at `y[n + 1]`), and, for the plain GHO, its guard integral at
+    `y[guard_index]` becoming positive (σ reached `singular`, last)."""
     x = y[:n]
     _, force = _plant(config, push, t, x)
     value = _violation(config, x, force)
+    if observer:
+        value = jnp.concatenate([value, _escape(config, y[n + 1])[None]])
     if guard_index is not None:
         value = jnp.concatenate([value, (y[guard_index] - _TINY)[None]])
     return value
 
 
-def _event(config: TrialConfig, push: Push, n: int, guard_index: int | None = None):
+def _event(
+    config: TrialConfig,
+    push: Push,
+    n: int,
+    guard_index: int | None = None,
+    observer: bool = False,
+):
     def cond_fn(t, y, args, **kwargs):
-        return jnp.max(_conditions(config, push, n, guard_index, t, y))
+        return jnp.max(_conditions(config, push, n, guard_index, t, y, observer))
 
     # No root finder: the trial ends at the end of the step in which a condition is
     # crossed (a root finder's lineax solve does not trace inside `shard_map`). Outcomes
@@ -458,20 +485,23 @@ def _exact_trial(config: TrialConfig, trial: Trial) -> TrialResult:
         y0,
         ts,
         push,
-        _event(config, push, n, guard_index),
+        _event(config, push, n, guard_index, observer=True),
         jump_times(push),
     )
     t_end, y_end, samples, valid, event, ok = _finish(config, sol, ts, n, 2 * n + 3)
-    which = jnp.argmax(_conditions(config, push, n, guard_index, t_end, y_end))
-    singular = event & (which == 3) if plain else jnp.asarray(False)
-    outcome = _plant_outcome(config, push, t_end, y_end[:n], event & ~singular, ok | singular)
-    outcome = jnp.where(singular, _Plant.STOPPED, outcome)
+    which = jnp.argmax(_conditions(config, push, n, guard_index, t_end, y_end, True))
+    singular = event & (which == 4) if plain else jnp.asarray(False)
+    escaped = event & (which == 3)
+    stopped = singular | escaped
+    outcome = _plant_outcome(config, push, t_end, y_end[:n], event & ~stopped, ok | stopped)
+    outcome = jnp.where(stopped, _Plant.STOPPED, outcome)
     outcome = jnp.where(_starts_invalid(config, push, trial.state0), _Plant.SEPARATED, outcome)
     truth = jax.vmap(lambda t, x: _full_state(config, push, t, x))(ts, samples[:, :n])
     est = jax.vmap(lambda t, x: _full_state(config, push, t, x))(ts, samples[:, n : 2 * n])
     integrals = y_end[2 * n :]
     status = jnp.where(integrals[0] > 0, int(GHOStatus.NEAR_SINGULAR), 0)
     status = status | jnp.where((integrals[1] > 0) | singular, int(obs.guard_flag), 0)
+    status = status | jnp.where(escaped, int(GHOStatus.ESCAPED), 0)
     status = status | jnp.where(outcome == _Plant.FAILED, int(GHOStatus.FAILED), 0)
     record = PlantRecord(
         t=ts,
@@ -545,9 +575,12 @@ def _sensor_trial(config: TrialConfig, trial: Trial) -> TrialResult:
     jumps = jnp.sort(jnp.concatenate([ts, jump_times(trial.push)]))
     y0 = jnp.concatenate([trial.estimate0, jnp.zeros(2)])
     plain = config.observer.inverse == "plain"
-    event = None
-    if plain:
-        event = diffrax.Event(lambda t, y, args, **kw: y[n + 1] - _TINY)
+
+    def stop(t, y, args, **kw):
+        escape = _escape(config, y[1])
+        return jnp.maximum(escape, y[n + 1] - _TINY) if plain else escape
+
+    event = diffrax.Event(stop)
     # Sample-and-hold steps: the solver lands on every sample time; the horizon is the
     # plant's (the observer runs only while the plant model holds).
     sol = diffrax.diffeqsolve(
@@ -576,7 +609,10 @@ def _sensor_trial(config: TrialConfig, trial: Trial) -> TrialResult:
     y_end = sol.ys[1][0]
     integrals = jnp.where(jnp.all(jnp.isfinite(y_end)), y_end, samples[last])[n:]
     status = jnp.where(integrals[0] > 0, int(GHOStatus.NEAR_SINGULAR), 0)
+    u_end = jnp.where(jnp.all(jnp.isfinite(y_end)), y_end[1], 0.0)
+    escaped = stopped & (_escape(config, u_end) >= 0)
     status = status | jnp.where(integrals[1] > 0, int(obs.guard_flag), 0)
+    status = status | jnp.where(escaped, int(GHOStatus.ESCAPED), 0)
     status = status | jnp.where(ok & (stopped | jnp.all(finite)), 0, int(GHOStatus.FAILED))
     return trial_result(config, record, est, status, sol.stats["num_steps"])
 
@@ -885,6 +921,7 @@ def row_summary(result: TrialResult) -> dict:
         "cone_broken_successes": int(np.sum(np.asarray(result.cone_broken) & conv)),
         "near_singular": int(np.sum((status & GHOStatus.NEAR_SINGULAR) != 0)),
         "guarded": int(np.sum((status & GHOStatus.GUARDED) != 0)),
+        "escaped": int(np.sum((status & GHOStatus.ESCAPED) != 0)),
         "rms_error_converged": float(np.sqrt(np.mean(finals**2))) if finals.size else None,
         "mean_steps": float(np.mean(np.asarray(result.num_steps))),
     }

@@ -109,6 +109,7 @@ class GHOStatus(enum.IntFlag):
     SINGULAR = 2  # plain inverse: σ reached `singular`, where the observer is undefined
     GUARDED = 4  # damped inverse: σ fell below ε, so the damping acted
     FAILED = 8  # non-finite estimate, or the solver gave up (too many steps)
+    ESCAPED = 16  # the estimate û ran off the edge (see `pushjax.ESCAPE_EDGES`); stopped
 
     @property
     def label(self) -> str:

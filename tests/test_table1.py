@@ -192,3 +192,32 @@ def test_cli_figure1_writes_the_figures(tmp_path, capsys):
     assert abs(summary["u_hat0"] - summary["u0"] - 2.0) < 1e-12
     assert summary["outcome"] in {o.label for o in pushjax.TrialOutcome}
     assert math.isfinite(summary["final_error"])
+
+
+def test_an_escaping_estimate_is_stopped_and_diverged():
+    """Damped frictionless GHO from û₀ on the far side of the fold (u₀ = 2.0, û₀ = -1.93,
+    a Table 1 trial): û runs off the edge in ~70 ms. The observer is stopped once û is
+    `ESCAPE_EDGES` edge lengths beyond the edge: `diverged` with the `escaped` flag, all
+    numbers finite, while its neighbour in the same vmapped batch (0.4 cm off) converges."""
+    config = pushjax.table1_config("frictionless", inverse="damped")
+    push = pushjax.Push([0.0, 5.0], [[0.5, 0.0, 0.0]])
+    pushes = jax.tree.map(lambda a: jnp.broadcast_to(a, (2, *a.shape)), push)
+    u0, u_hat0 = np.array([1.9955111, 0.3]), np.array([-1.92821557, 0.7])
+    trials = pushjax.make_trials(
+        config, pushes, u0, u_hat0, np.full(2, 10.0), np.zeros((2, 2), np.uint32)
+    )
+    result = jax.tree.map(np.asarray, pushjax.run_trials(config, trials))
+    assert result.outcome[0] == pushjax.TrialOutcome.DIVERGED
+    assert result.observer_status[0] & pushjax.GHOStatus.ESCAPED
+    assert not result.observer_status[0] & pushjax.GHOStatus.FAILED
+    system = config.system
+    length = float(system.u_hi - system.u_lo)
+    valid = result.valid[0]
+    # Stopped soon after crossing the bound, long before the horizon.
+    assert np.max(np.abs(result.u_hat[0][valid])) < (1 + pushjax.ESCAPE_EDGES) * length + 1.0
+    assert result.end_time[0] < 0.2
+    assert result.outcome[1] == pushjax.TrialOutcome.CONVERGED
+    assert not result.observer_status[1] & pushjax.GHOStatus.ESCAPED
+    for leaf in jax.tree.leaves(result):
+        if np.issubdtype(leaf.dtype, np.floating):
+            assert not np.any(np.isnan(leaf))
