@@ -121,10 +121,6 @@ def run_table1(args) -> dict:
     from ._experiments import table1
 
     estimators = ("gho", "newton") if args.estimator == "both" else (args.estimator,)
-    if "newton" in estimators:
-        from ._experiments import _estimator_fn
-
-        _estimator_fn("newton")  # fails early, with one line, if it is not available
     inverses = ("plain", "damped") if args.inverse == "both" else (args.inverse,)
     sensor = None
     if args.noise is not None:

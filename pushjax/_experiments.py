@@ -39,7 +39,7 @@ Flags beside the outcome: `cone_broken`, and the observer's `GHOStatus`
 (`NEAR_SINGULAR`, `GUARDED`, `ESCAPED`, `FAILED`).
 
 **The Newton estimator.** `run_trials(..., estimator="newton")` calls
-`pushjax._newton.newton_trial` if that module defines it, with the same signature and
+`pushjax._newton.newton_trial`, with the same signature and
 result as `gho_trial`:
 
     def newton_trial(config: TrialConfig, trial: Trial) -> TrialResult
@@ -55,7 +55,6 @@ from __future__ import annotations
 
 import dataclasses
 import enum
-import importlib
 import math
 import threading
 from collections.abc import Callable
@@ -401,7 +400,9 @@ def _event(
     return diffrax.Event(cond_fn)
 
 
-def _solve(config, term, y0, ts, push, event, jumps):
+def _solve(config, term, y0, ts, event, jumps, max_steps=None):
+    """Tsit5 on `[0, duration]` with PID steps landing on `jumps`, saving at `ts` and
+    at the end (the event time if `event` fired); `max_steps` defaults to the config's."""
     return diffrax.diffeqsolve(
         term,
         diffrax.Tsit5(),
@@ -414,7 +415,7 @@ def _solve(config, term, y0, ts, push, event, jumps):
             rtol=config.rtol, atol=config.atol, jump_ts=jumps
         ),
         event=event,
-        max_steps=config.max_steps,
+        max_steps=config.max_steps if max_steps is None else max_steps,
         throw=False,
     )
 
@@ -484,7 +485,6 @@ def _exact_trial(config: TrialConfig, trial: Trial) -> TrialResult:
         diffrax.ODETerm(rhs),
         y0,
         ts,
-        push,
         _event(config, push, n, guard_index, observer=True),
         jump_times(push),
     )
@@ -532,9 +532,7 @@ def plant_record(config: TrialConfig, trial: Trial) -> PlantRecord:
         return jnp.concatenate([dx, _cone_excess(config, force)[None]])
 
     y0 = jnp.concatenate([trial.state0, jnp.zeros(1)])
-    sol = _solve(
-        config, diffrax.ODETerm(rhs), y0, ts, push, _event(config, push, n), jump_times(push)
-    )
+    sol = _solve(config, diffrax.ODETerm(rhs), y0, ts, _event(config, push, n), jump_times(push))
     t_end, y_end, samples, valid, event, ok = _finish(config, sol, ts, n, n + 1)
     outcome = _plant_outcome(config, push, t_end, y_end[:n], event, ok)
     outcome = jnp.where(_starts_invalid(config, push, trial.state0), _Plant.SEPARATED, outcome)
@@ -583,20 +581,14 @@ def _sensor_trial(config: TrialConfig, trial: Trial) -> TrialResult:
     event = diffrax.Event(stop)
     # Sample-and-hold steps: the solver lands on every sample time; the horizon is the
     # plant's (the observer runs only while the plant model holds).
-    sol = diffrax.diffeqsolve(
+    sol = _solve(
+        config,
         diffrax.ODETerm(rhs),
-        diffrax.Tsit5(),
-        0.0,
-        config.duration,
-        1e-4,
         y0,
-        saveat=diffrax.SaveAt(subs=[diffrax.SubSaveAt(ts=ts), diffrax.SubSaveAt(t1=True)]),
-        stepsize_controller=diffrax.PIDController(
-            rtol=config.rtol, atol=config.atol, jump_ts=jumps
-        ),
-        event=event,
+        ts,
+        event,
+        jumps,
         max_steps=config.max_steps + 2 * ts.shape[0],
-        throw=False,
     )
     samples = sol.ys[0]
     finite = jnp.all(jnp.isfinite(samples), axis=-1)
@@ -707,16 +699,9 @@ def _estimator_fn(estimator: str) -> Callable[[TrialConfig, Trial], TrialResult]
     if estimator == "gho":
         return gho_trial
     if estimator == "newton":
-        try:
-            module = importlib.import_module("pushjax._newton")
-        except ImportError:
-            module = None
-        fn = getattr(module, "newton_trial", None)
-        if fn is None:
-            raise ValueError(
-                "newton estimator not available (pushjax._newton.newton_trial is missing)"
-            )
-        return fn
+        from ._newton import newton_trial  # here, since _newton imports this module
+
+        return newton_trial
     raise ValueError(f"estimator: must be 'gho' or 'newton', got {estimator!r}")
 
 
