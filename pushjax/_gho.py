@@ -80,7 +80,7 @@ from ._friction_jet import FrictionJet, friction_jet
 from ._gain import gho_gain
 from ._lie import lie_derivatives
 from ._push import Push, finger_motion, jump_times
-from ._system import PushSystem
+from ._system import PushSystem, known_contact
 from ._types import Array
 
 __all__ = [
@@ -97,7 +97,6 @@ __all__ = [
     "perceived_pose",
 ]
 
-CONTACTS = ("frictionless", "rolling")
 INVERSES = ("plain", "damped")
 
 
@@ -174,19 +173,7 @@ class GHOObserver(eqx.Module):
         near_singular=0.02,
         singular=1e-3,
     ):
-        if contact is None:
-            mu_c = float(system.contact_mu)
-            if mu_c == 0.0:
-                contact = "frictionless"
-            elif math.isinf(mu_c):
-                contact = "rolling"
-            else:
-                raise ValueError(
-                    f"observer.contact: friction.contact = {mu_c} allows sliding; the GHO "
-                    "observer needs a known mode, pass contact='frictionless' or 'rolling'"
-                )
-        if contact not in CONTACTS:
-            raise ValueError(f"observer.contact: must be one of {CONTACTS}, got {contact!r}")
+        contact = known_contact(system, contact, "observer.contact", "the GHO observer")
         if inverse not in INVERSES:
             raise ValueError(f"observer.inverse: must be one of {INVERSES}, got {inverse!r}")
         if map_inputs not in ("drift", "current"):

@@ -84,7 +84,7 @@ from ._dynamics import contact_frame, frictionless_vector_field, rolling_vector_
 from ._experiments import Trial, TrialConfig, TrialResult, plant_record, trial_result
 from ._gho import GHOStatus
 from ._push import Push, finger_motion, jump_times
-from ._system import PushSystem
+from ._system import PushSystem, known_contact
 from ._types import Array, ContactState
 
 __all__ = [
@@ -106,7 +106,6 @@ __all__ = [
     "window_residual",
 ]
 
-CONTACTS = ("frictionless", "rolling")
 SOLVERS = ("projected", "optimistix")
 
 
@@ -226,25 +225,7 @@ class NewtonEstimator(eqx.Module):
         for name, value in [("iterations", iterations), ("first_iterations", first_iterations)]:
             if isinstance(value, bool) or int(value) != value or value < 1:
                 raise ValueError(f"newton.{name}: must be an integer >= 1, got {value!r}")
-        if contact is None:
-            try:
-                mu_c = float(system.contact_mu)
-            except jax.errors.ConcretizationTypeError:
-                raise ValueError(
-                    "newton.contact: system.contact_mu is traced; pass contact='frictionless' "
-                    "or 'rolling'"
-                ) from None
-            if mu_c == 0.0:
-                contact = "frictionless"
-            elif math.isinf(mu_c):
-                contact = "rolling"
-            else:
-                raise ValueError(
-                    f"newton.contact: contact friction {mu_c} allows sliding; the estimator "
-                    "needs a known mode, pass contact='frictionless' or 'rolling'"
-                )
-        if contact not in CONTACTS:
-            raise ValueError(f"newton.contact: must be one of {CONTACTS}, got {contact!r}")
+        contact = known_contact(system, contact, "newton.contact", "the estimator")
         if solver not in SOLVERS:
             raise ValueError(f"newton.solver: must be one of {SOLVERS}, got {solver!r}")
         self.system = system

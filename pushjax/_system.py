@@ -10,12 +10,16 @@ import math
 import operator
 
 import equinox as eqx
+import jax
 import jax.numpy as jnp
 
 from ._geometry import Finger, Polygon
 from ._types import Array
 
-__all__ = ["PushSystem"]
+__all__ = ["PushSystem", "OBSERVED_CONTACTS", "known_contact"]
+
+#: The contact modes an observer or estimator can take as known.
+OBSERVED_CONTACTS = ("frictionless", "rolling")
 
 
 def _number(value, where: str, *, positive=False, nonnegative=False, allow_inf=False) -> float:
@@ -122,3 +126,33 @@ class PushSystem(eqx.Module):
     @property
     def edge_normal(self) -> Array:
         return self.polygon.edge_normal[self.edge]
+
+
+def known_contact(system: PushSystem, contact: str | None, where: str, who: str) -> str:
+    """The contact mode an observer or estimator assumes (one of `OBSERVED_CONTACTS`).
+
+    `contact` if given; else from `system.contact_mu`: 0 is frictionless, inf is
+    rolling. A finite nonzero μ_c allows sliding, so the mode is not known; that, a
+    traced μ_c, or an unknown name raises `ValueError` naming `where` (e.g.
+    `"observer.contact"`); `who` names the model in the message.
+    """
+    if contact is None:
+        try:
+            mu_c = float(system.contact_mu)
+        except jax.errors.ConcretizationTypeError:
+            raise ValueError(
+                f"{where}: system.contact_mu is traced; pass contact='frictionless' or "
+                "'rolling'"
+            ) from None
+        if mu_c == 0.0:
+            contact = "frictionless"
+        elif math.isinf(mu_c):
+            contact = "rolling"
+        else:
+            raise ValueError(
+                f"{where}: contact friction {mu_c} allows sliding; {who} needs a known "
+                "mode, pass contact='frictionless' or 'rolling'"
+            )
+    if contact not in OBSERVED_CONTACTS:
+        raise ValueError(f"{where}: must be one of {OBSERVED_CONTACTS}, got {contact!r}")
+    return contact
