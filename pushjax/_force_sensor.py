@@ -38,8 +38,8 @@ import math
 
 import equinox as eqx
 import jax.numpy as jnp
-import numpy as np
 
+from ._push import _vector
 from ._system import PushSystem
 from ._types import Array, ScalarLike, Vector2
 
@@ -51,18 +51,6 @@ __all__ = [
     "sensor_from_arrays",
     "sensor_reading",
 ]
-
-
-def _pair(value, where: str) -> np.ndarray:
-    try:
-        v = np.asarray(value, dtype=np.float64)
-    except (TypeError, ValueError):
-        raise ValueError(f"{where}: must be a pair of numbers [x, y], got {value!r}") from None
-    if v.shape != (2,):
-        raise ValueError(f"{where}: must be a pair of numbers [x, y], got shape {v.shape}")
-    if not np.isfinite(v).all():
-        raise ValueError(f"{where}: values must be finite, got {v.tolist()}")
-    return v
 
 
 class ForceSensor(eqx.Module):
@@ -85,8 +73,8 @@ class ForceSensor(eqx.Module):
     gain: Array
 
     def __init__(self, offset=(0.0, 0.0), rotation=0.0, gain=(1.0, 1.0)):
-        b = _pair(offset, "sensor.offset")
-        k = _pair(gain, "sensor.gain")
+        b = _vector(offset, "sensor.offset")
+        k = _vector(gain, "sensor.gain")
         if not (k > 0).all():
             raise ValueError(f"sensor.gain: both gains must be > 0, got {k.tolist()}")
         try:
