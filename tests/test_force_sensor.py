@@ -108,7 +108,17 @@ def test_sensor_round_trip_angle_equals_s_over_r():
     velocity, segments, u0 = cases.PUSHES[0]
     push = pushjax.Push(velocity, segments)
     x0 = pushjax.initial_state(system, push, u0, cases.NORMAL_ANGLE)
-    clean = pushjax.synthetic_recording(
+    clean = _noise_free_recording(system, push, x0)
+    s = _simulated_states(system, push, x0)[:, 0]
+    r = float(system.finger_radius)
+    phi = _angle(pushjax.ForceSensor(), jnp.asarray(clean.raw), jnp.asarray(s / r))
+    np.testing.assert_allclose(phi, s / r, atol=1e-12)
+    assert np.ptp(s / r) > 0.1  # the contact really moves on the finger
+
+
+def _noise_free_recording(system, push, x0):
+    """A recording with the ideal sensor (zero offsets, unit gains) and no noise."""
+    return pushjax.synthetic_recording(
         system,
         push,
         x0,
@@ -118,11 +128,6 @@ def test_sensor_round_trip_angle_equals_s_over_r():
         jax.random.key(0),
         rate=cases.RATE,
     )
-    s = _simulated_states(system, push, x0)[:, 0]
-    r = float(system.finger_radius)
-    phi = _angle(pushjax.ForceSensor(), jnp.asarray(clean.raw), jnp.asarray(s / r))
-    np.testing.assert_allclose(phi, s / r, atol=1e-12)
-    assert np.ptp(s / r) > 0.1  # the contact really moves on the finger
 
 
 def _simulated_states(system, push, x0):
@@ -154,23 +159,12 @@ def test_sensor_round_trip_through_the_observer():
     sequences and differ by the integration error instead. (With the plain inverse
     this push reaches the observer's singular set.)
     """
-    gho = pytest.importorskip("pushjax._gho", reason="pending: the GHO observer is not in yet")
-    from pushjax._angle_sensor import held_sample
 
     system = cases.system()
     velocity, segments, u0 = cases.PUSHES[1]
     push = pushjax.Push(velocity, segments)
     x0 = pushjax.initial_state(system, push, u0, cases.NORMAL_ANGLE)
-    clean = pushjax.synthetic_recording(
-        system,
-        push,
-        x0,
-        cases.DURATION,
-        pushjax.ForceSensor(),
-        0.0,
-        jax.random.key(0),
-        rate=cases.RATE,
-    )
+    clean = _noise_free_recording(system, push, x0)
     r = float(system.finger_radius)
     states = _simulated_states(system, push, x0)
     s_exact, u_exact = states[:, 0], states[:, 1]
@@ -178,7 +172,7 @@ def test_sensor_round_trip_through_the_observer():
     s_sensor = r * np.asarray(_angle(pushjax.ForceSensor(), jnp.asarray(clean.raw), reference))
     np.testing.assert_allclose(s_sensor, s_exact, rtol=0, atol=1e-12)
     push = pushjax.canonical_push(push, clean.t)
-    observer = gho.GHOObserver(system, push, lam=10.0, inverse="damped")
+    observer = pushjax.GHOObserver(system, push, lam=10.0, inverse="damped")
     ts = jnp.asarray(clean.t)
     dt = float(clean.t[1] - clean.t[0]) / 4
 
@@ -186,7 +180,7 @@ def test_sensor_round_trip_through_the_observer():
     @jax.vmap
     def run(measured):
         def rhs(t, y, args):
-            return gho.gho_vector_field(observer, t, y, held_sample(ts, measured, t))[0]
+            return pushjax.gho_vector_field(observer, t, y, pushjax.held_sample(ts, measured, t))[0]
 
         sol = diffrax.diffeqsolve(
             diffrax.ODETerm(rhs),
