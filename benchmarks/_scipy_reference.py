@@ -25,7 +25,7 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 import pushjax
-from pushjax._friction import _GAUSS_ORDER, FAR_FIELD_RATIO
+from pushjax._model._friction import _GAUSS_ORDER, FAR_FIELD_RATIO
 
 __all__ = ["NumpyPushModel", "ReferenceResult", "dense_u"]
 

@@ -25,7 +25,7 @@ import jax.numpy as jnp
 import numpy as np
 
 import pushjax
-from pushjax._newton import rest_state, window_residual
+from pushjax._estimators._newton import rest_state, window_residual
 
 
 def _std(jac, sigma):

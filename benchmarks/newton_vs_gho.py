@@ -42,7 +42,7 @@ import numpy as np  # noqa: E402
 from jax.sharding import Mesh, PartitionSpec  # noqa: E402
 
 import pushjax  # noqa: E402
-from pushjax._newton import _trial  # noqa: E402
+from pushjax._experiments._newton_trial import _trial  # noqa: E402
 
 
 @eqx.filter_jit

@@ -37,7 +37,7 @@ import numpy as np
 import sympy as sp
 
 import pushjax
-from pushjax._cmd_demo import PAPER_HEPTAGON
+from pushjax import PAPER_HEPTAGON
 
 
 def sympy_reference(r, d, rho, order):

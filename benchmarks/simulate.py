@@ -371,7 +371,7 @@ def _inner_solves(system, push, tol):
     import optimistix as optx
 
     from pushjax import _simulate
-    from pushjax._simulate import _violations
+    from pushjax._simulation._simulate import _violations
 
     # simulate's own event root finder where it has one (it must not raise on lanes
     # of a vmapped batch that have no event).

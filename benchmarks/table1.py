@@ -38,7 +38,7 @@ import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
 import pushjax  # noqa: E402
-from pushjax._cmd_demo import PAPER_HEPTAGON  # noqa: E402
+from pushjax import PAPER_HEPTAGON  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).parent))
 from _gho_reference import ReferenceModel, reference_trial  # noqa: E402

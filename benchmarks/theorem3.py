@@ -36,7 +36,7 @@ import jax.numpy as jnp
 import numpy as np
 
 import pushjax
-from pushjax._cmd_demo import PAPER_HEPTAGON
+from pushjax import PAPER_HEPTAGON
 
 POLYGONS = {
     "heptagon (demo)": PAPER_HEPTAGON,

@@ -4,7 +4,7 @@
 
 `jax_numpy_rank_promotion="raise"` is *not* set: the package relies on implicit rank
 promotion (e.g. `ccw_vertices - c`, shapes `(n, 2)` and `(2,)`, in
-`pushjax._friction._g_and_h`), so under the strict setting `support_friction` raises.
+`pushjax._model._friction._g_and_h`), so under the strict setting `support_friction` raises.
 """
 
 import jax

@@ -13,7 +13,7 @@ import optax
 import pytest
 
 import pushjax
-from pushjax._calibration import _Problem
+from pushjax._calibration._calibrate import _Problem
 from tests import calibration_cases as cases
 
 SEEDS = range(4)
@@ -153,7 +153,7 @@ def test_bad_arguments_are_value_errors():
 
 def test_one_compiled_simulation_serves_any_number_of_recordings(noisy_results):
     """Recordings of one length share one compiled simulation, however many there are."""
-    from pushjax._calibration import _model_forces
+    from pushjax._calibration._calibrate import _model_forces
 
     before = _model_forces._cached._cache_size()
     assert before >= 1

@@ -132,8 +132,8 @@ def _noise_free_recording(system, push, x0):
 
 def _simulated_states(system, push, x0):
     """`(N, 4)` states on the recording grid, from the compiled model the recording used."""
-    from pushjax._calibration import _Item, _segment_count, _simulate_items
-    from pushjax._finger_path import canonical_push, pad_push
+    from pushjax._calibration._calibrate import _Item, _segment_count, _simulate_items
+    from pushjax._sensing._finger_path import canonical_push, pad_push
 
     n = int(round(cases.DURATION * cases.RATE)) + 1
     t = np.asarray(jnp.linspace(0.0, cases.DURATION, n))

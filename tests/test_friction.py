@@ -39,7 +39,7 @@ from hypothesis import strategies as st
 from scipy import integrate
 
 import pushjax
-from pushjax._friction import FAR_FIELD_RATIO
+from pushjax._model._friction import FAR_FIELD_RATIO
 
 MU, GRAVITY = 0.3, 981.0
 

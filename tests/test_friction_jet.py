@@ -14,8 +14,8 @@ import numpy as np
 import pytest
 
 import pushjax
-from pushjax._cmd_demo import PAPER_HEPTAGON
-from pushjax._friction import FAR_FIELD_RATIO
+from pushjax import PAPER_HEPTAGON
+from pushjax._model._friction import FAR_FIELD_RATIO
 
 SYSTEM = pushjax.PushSystem(PAPER_HEPTAGON, edge=0, support_mu=0.3, contact_mu=0.0)
 RADIUS = float(SYSTEM.polygon.circumradius)

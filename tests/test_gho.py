@@ -17,8 +17,8 @@ import pytest
 import sympy as sp
 
 import pushjax
-from pushjax._cmd_demo import PAPER_HEPTAGON
-from pushjax._gho import _sigma_min_2x2
+from pushjax import PAPER_HEPTAGON
+from pushjax._estimators._gho import _sigma_min_2x2
 
 PUSH = pushjax.Push([0.3, 5.0], [[0.5, 1.0, 10.0]])
 T_EVAL = 0.2  # inside the acceleration segment: v_F = (0.5, 7), a_F = (1, 10)

@@ -1,4 +1,6 @@
-"""Zimmer's moving-window Newton estimator and the initial-pose solve (`pushjax._newton`).
+"""Zimmer's moving-window Newton estimator and the initial-pose solve.
+
+Module: `pushjax._estimators._newton`.
 
 References: the plant's own simulation (`plant_record`, with events, independent of the
 estimator's window solves) for convergence; finite differences for the Gauss–Newton
@@ -18,15 +20,15 @@ import numpy as np
 import pytest
 
 import pushjax
-from pushjax._cmd_demo import PAPER_HEPTAGON
-from pushjax._experiments import Trial, TrialConfig, TrialOutcome
-from pushjax._newton import (
+from pushjax import PAPER_HEPTAGON
+from pushjax._estimators._newton import (
     NewtonEstimator,
     NewtonStatus,
-    _trial,
     initial_pose,
     window_residual,
 )
+from pushjax._experiments._experiments import Trial, TrialConfig, TrialOutcome
+from pushjax._experiments._newton_trial import _trial
 
 # North at 5 cm/s with 10 cm/s² for 0.5 s (the trials stop there; the Jacobian test's
 # window spans the acceleration jump).

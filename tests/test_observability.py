@@ -4,7 +4,7 @@ References used here, each independent of the code under test:
 - `lie_sequence` word by word (one nested `jvp` per word) for `lie_derivative_tree`;
 - the Kalman observability matrix for linear systems;
 - the paper's closed-form differentials (proof of Theorem 3, Section 4);
-- pushjax's simulator fields (`pushjax._dynamics`) and its contact frame for the
+- pushjax's simulator fields (`pushjax._model._dynamics`) and its contact frame for the
   observability fields and the erratum;
 - closed forms of det ∂Φ/∂x (derived with sympy, see the README, "Observability").
 """
@@ -18,7 +18,7 @@ import numpy as np
 import pytest
 
 import pushjax
-from pushjax._cmd_demo import PAPER_HEPTAGON
+from pushjax import PAPER_HEPTAGON
 
 #: A second 7-gon (convex, edge 0 pushed), unlike the heptagon in shape and size.
 OTHER_HEPTAGON = [

@@ -5,8 +5,8 @@ import json
 import numpy as np
 import pytest
 
+from pushjax import PAPER_HEPTAGON
 from pushjax._cli import main
-from pushjax._cmd_demo import PAPER_HEPTAGON
 
 SCENARIO = """
 [object]

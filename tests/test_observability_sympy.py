@@ -19,7 +19,7 @@ import sympy as sp
 from conftest import polygon_reference
 
 import pushjax
-from pushjax._cmd_demo import PAPER_HEPTAGON
+from pushjax import PAPER_HEPTAGON
 
 ORDER = 3
 

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import pushjax
-from pushjax._finger_path import push_from_positions
+from pushjax._sensing._finger_path import push_from_positions
 
 _motion = jax.jit(jax.vmap(pushjax.finger_motion, in_axes=(None, 0)))
 

@@ -12,7 +12,7 @@ import pytest
 
 import pushjax
 from pushjax._cli import main
-from pushjax._scenario import ScenarioError, load_scenario
+from pushjax._cli._scenario import ScenarioError, load_scenario
 
 GOOD = textwrap.dedent(
     """

@@ -1,0 +1,246 @@
+"""`pushjax table1`: the paper's Table 1, reproduced, beside the paper's numbers."""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import os
+import sys
+import time
+from pathlib import Path
+
+__all__ = ["CHOICES", "format_table", "register", "run_table1"]
+
+#: Every choice the paper leaves open, as printed with the table and written to JSON.
+CHOICES = {
+    "polygon": "PAPER_HEPTAGON (pushjax._cmd_demo), contact edge 0 (6 cm long)",
+    "finger": "disk of radius 1 cm; support friction mu = 0.3, g = 981 cm/s^2",
+    "contact_friction": "frictionless rows: mu_c = 0; rolling rows: mu_c = inf (rolling only)",
+    "push": "v_F(0) = 5 cm/s north; a_F north for 0.5 s, then 0",
+    "initial_state": "true: u0 ~ U(edge shrunk by 0.75 cm at each end), omega0 = 0, object moving "
+    "with the finger (v_T0 = v_F.T); s0 = r pi/2 (the edge faces the finger, theta0 = 0)",
+    "initial_estimate": "u_hat0 ~ U(same interval), independent of u0 (|error| <= 4.5 cm); "
+    "s_hat0 = s0, omega_hat0 = 0, v_T_hat0 = v_F.T",
+    "convergence": "|u_hat - u| < tolerance from some time until t = 1.5 s; convergence time = "
+    "that time (last crossing, interpolated between samples 1 ms apart)",
+    "contact_leaves_edge": "own outcome 'left_edge' (the true contact reached an edge end before "
+    "1.5 s); never a success",
+    "separation": "own outcome 'separated' (true f_n reached 0 before 1.5 s); never a success",
+    "rolling_cone": "the plant rolls (mu_c = inf); 'cone_broken' counts trials whose rolling "
+    "force left the cone |f_t| <= cone_mu f_n at some time (a flag, reported beside successes)",
+    "singular_set": "'singular': the plain observer reached sigma_min(B_hat) < 1e-3 (the scaled "
+    "Jacobian block, see pushjax.GHOObserver) and stopped, since the observer ODE is undefined "
+    "there; 'near_singular': trials whose sigma_min fell below 0.02 at some time (a flag)",
+    "observer_map": "Phi from Lie derivatives of the drift with v_F(t) frozen and a_F = 0 inside "
+    "Phi (the paper's (13)); the observer's own drift uses v_F(t), a_F(t)",
+    "solver": "plant and observer in one diffrax solve: Tsit5, PID steps, rtol = atol as given, "
+    "steps landing on the acceleration jump at 0.5 s",
+}
+
+
+def _row_label(rec) -> str:
+    est = rec["estimator"] + (f"/{rec['inverse']}" if rec.get("inverse") else "")
+    return f"{rec['contact']:12s} {rec['a_F']:5g} {rec['lambda']:4g}  {est:12s}"
+
+
+def _fmt_time(t) -> str:
+    return "  -  " if t is None else f"{t:5.2f}"
+
+
+def format_table(records, settings) -> str:
+    """The printed table: the paper's successes and mean time beside ours, and outcomes."""
+    head = (
+        "contact      a_F  lam   estimator    | paper ok  t(s) | ours ok  t(s) | diverged "
+        "left_edge separated singular failed | cone near_sing"
+    )
+    lines = [head, "-" * len(head)]
+    for rec in records:
+        lines.append(
+            f"{_row_label(rec)} | {rec['paper_successes']:3d}/{rec['paper_tests']:<3d}"
+            f"{_fmt_time(rec['paper_mean_time'])} | {rec['successes']:3d}/{rec['tests']:<3d}"
+            f"{_fmt_time(rec['mean_time'])} | {rec['diverged']:8d} {rec['left_edge']:9d} "
+            f"{rec['separated']:9d} {rec['singular']:8d} {rec['failed']:6d} | "
+            f"{rec['cone_broken']:4d} {rec['near_singular']:9d}"
+        )
+    lines.append("")
+    lines.append(
+        f"tolerance {settings['tolerance']} cm, rtol {settings['rtol']:g}, atol "
+        f"{settings['atol']:g}, seed {settings['seed']}, "
+        + (
+            "exact s"
+            if settings["noise"] is None
+            else f"sensor {settings['rate']:g} Hz, noise {settings['noise']:g} deg, offset "
+            f"{settings['offset']:g} deg, zero-order hold"
+        )
+        + f", cone_mu {settings['cone_mu']:g}"
+    )
+    return "\n".join(lines)
+
+
+def _write_csv(records, path: Path) -> None:
+    keys = list(records[0].keys())
+    with open(path, "w", newline="") as f:
+        writer = csv.writer(f, lineterminator="\n")
+        writer.writerow(keys)
+        for rec in records:
+            writer.writerow(["" if rec[k] is None else rec[k] for k in keys])
+
+
+def _configure_devices(requested) -> None:
+    """Use one JAX CPU device per core (or `requested`), if JAX has not started yet."""
+    import jax
+
+    count = requested if requested is not None else (os.cpu_count() or 1)
+    try:
+        jax.config.update("jax_num_cpu_devices", int(count))
+    except RuntimeError:
+        if requested is not None:
+            raise ValueError(
+                "--devices: JAX is already running in this process; set "
+                "XLA_FLAGS=--xla_force_host_platform_device_count=N instead"
+            ) from None
+
+
+def run_table1(args) -> dict:
+    """Run the table for parsed `args`; returns the JSON document."""
+    if args.trials < 1:
+        raise ValueError(f"--trials: must be >= 1, got {args.trials}")
+    for name in ("rtol", "atol", "tolerance", "cone_mu", "rate"):
+        value = getattr(args, name)
+        if not (math.isfinite(value) and value > 0):
+            raise ValueError(f"--{name.replace('_', '-')}: must be a number > 0, got {value}")
+    if args.noise is not None and not (math.isfinite(args.noise) and args.noise >= 0):
+        raise ValueError(f"--noise: must be a number of degrees >= 0, got {args.noise}")
+    if args.block is not None and args.block < 1:
+        raise ValueError(f"--block: must be >= 1, got {args.block}")
+    _configure_devices(args.devices)
+    import jax
+
+    from .._experiments._experiments import table1
+    from .._sensing._angle_sensor import AngleSensor
+
+    estimators = ("gho", "newton") if args.estimator == "both" else (args.estimator,)
+    inverses = ("plain", "damped") if args.inverse == "both" else (args.inverse,)
+    sensor = None
+    if args.noise is not None:
+        sensor = AngleSensor(rate=args.rate, noise=args.noise, offset=args.offset)
+    contacts = ("frictionless", "rolling") if args.contact == "both" else (args.contact,)
+    settings = {
+        "trials": args.trials,
+        "contacts": list(contacts),
+        "seed": args.seed,
+        "tolerance": args.tolerance,
+        "rtol": args.rtol,
+        "atol": args.atol,
+        "noise": args.noise,
+        "offset": args.offset if args.noise is not None else None,
+        "rate": args.rate if args.noise is not None else None,
+        "cone_mu": args.cone_mu,
+        "estimators": list(estimators),
+        "inverses": list(inverses),
+        "devices": [str(d) for d in jax.devices()],
+    }
+    start = time.perf_counter()
+    last = [0.0]
+
+    def progress(label, done, total):
+        now = time.perf_counter() - start
+        if done == total or now - last[0] > 2.0:
+            last[0] = now
+            print(f"[table1] {label}: {done}/{total} trials ({now:.0f} s)", file=sys.stderr)
+
+    print(
+        f"[table1] {args.trials} trials per row on {len(jax.devices())} device(s); compiling "
+        "(about a minute per contact type on a laptop CPU) ...",
+        file=sys.stderr,
+    )
+    records, _ = table1(
+        args.trials,
+        args.seed,
+        contacts=contacts,
+        estimators=estimators,
+        inverses=inverses,
+        progress=progress,
+        block=args.block,
+        tolerance=args.tolerance,
+        rtol=args.rtol,
+        atol=args.atol,
+        sensor=sensor,
+        cone_mu=args.cone_mu,
+    )
+    wall = time.perf_counter() - start
+    return {"rows": records, "settings": settings, "choices": CHOICES, "wall_s": wall}
+
+
+def _run(args) -> int:
+    doc = run_table1(args)
+    text = format_table(doc["rows"], doc["settings"])
+    if args.json:
+        print(json.dumps(doc, indent=2))
+    else:
+        print(text)
+        print("\nChoices the paper leaves open:")
+        for key, value in CHOICES.items():
+            print(f"  {key}: {value}")
+        print(f"\nwall time {doc['wall_s']:.1f} s (compilation included)")
+    if args.out:
+        out = Path(args.out)
+        out.mkdir(parents=True, exist_ok=True)
+        _write_csv(doc["rows"], out / "table1.csv")
+        (out / "table1.json").write_text(json.dumps(doc, indent=2))
+        from .._plotting._figures import plot_table1
+
+        plot_table1(doc["rows"], out / "table1.png")
+        print(f"[table1] wrote {out}/table1.csv, table1.json, table1.png", file=sys.stderr)
+    return 0
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser(
+        "table1",
+        help="reproduce the paper's Table 1 (GHO observers on 180 random pushes)",
+        description="Run the paper's six Table 1 rows (frictionless and rolling contact, "
+        "a_F = 0 or 10 cm/s², λ = 5 or 10), N random trials each, as one vmapped run per "
+        "contact type sharded over all local devices, and print our successes and mean "
+        "convergence times beside the paper's, with every other outcome counted.",
+    )
+    p.add_argument("--trials", type=int, default=30, help="trials per row (default 30)")
+    p.add_argument(
+        "--contact",
+        choices=("frictionless", "rolling", "both"),
+        default="both",
+        help="which rows to run (default both: all six)",
+    )
+    p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    p.add_argument(
+        "--estimator",
+        choices=("gho", "newton", "both"),
+        default="gho",
+        help="gho (default), newton (Zimmer-style, pushjax._newton) or both",
+    )
+    p.add_argument(
+        "--inverse",
+        choices=("plain", "damped", "both"),
+        default="plain",
+        help="GHO inverse of dPhi/dx: plain (default), damped (selective damping near the "
+        "singular set) or both, measured side by side",
+    )
+    p.add_argument(
+        "--noise",
+        type=float,
+        default=None,
+        metavar="DEG",
+        help="use the contact-angle sensor model with this noise (deg); default: exact s",
+    )
+    p.add_argument("--offset", type=float, default=0.0, metavar="DEG", help="sensor offset")
+    p.add_argument("--rate", type=float, default=2000.0, metavar="HZ", help="sensor rate")
+    p.add_argument("--tolerance", type=float, default=0.05, help="convergence tolerance, cm")
+    p.add_argument("--rtol", type=float, default=1e-8, help="solver rtol (default 1e-8)")
+    p.add_argument("--atol", type=float, default=1e-8, help="solver atol (default 1e-8)")
+    p.add_argument("--cone-mu", type=float, default=1.0, help="nominal mu_c for the cone check")
+    p.add_argument("--block", type=int, default=None, help="trials vmapped together per device")
+    p.add_argument("--devices", type=int, default=None, help="CPU devices (default: cores)")
+    p.add_argument("--out", metavar="DIR", help="write table1.csv, table1.json, table1.png")
+    p.add_argument("--json", action="store_true", help="print the JSON document on stdout")
+    p.set_defaults(run=_run)

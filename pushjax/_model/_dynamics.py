@@ -1,0 +1,267 @@
+r"""Reduced dynamics of the disk–polygon push, per contact mode (MODEL.md).
+
+Every function here is pure and single-sample: `(system, state, finger inputs)`.
+
+**Frame.** The finger contact sits at polar angle $\varphi = s/r$;
+$n = (\cos\varphi, \sin\varphi)$ points from the finger centre into the object and
+$T = Jn$. The object orientation is $\theta = \varphi - \angle n_b$, so
+$\dot\theta = \omega$, and its centroid is $p_c = p_F + (r + d)\,n + u\,T$. Note that
+$T = -R(\theta)\,t_b$: the contact-frame tangent is *opposite* to the edge's ccw
+tangent, so $u$ grows as the finger rolls clockwise along the object.
+
+**Velocity constraint** (paper eq. (1) projected): $v\cdot n = v_{Fn} - u\omega$ and
+$\dot u = v_T - v_{FT} - (r + d)\,\omega$.
+
+**Forces.** The contact force on the object, per unit mass, is $f_n n + f_t T$; its
+torque about the centroid is $u f_n - d f_t$. Support friction $(F_T, F_n, \tau)$ is
+`pushjax.support_friction` rotated into the contact frame.
+
+**Modes** (`Mode`): frictionless ($f_t = 0$); rolling (no slip, $v_T = v_{FT} + d\omega$,
+valid while $f_n \ge 0$ and $|f_t| \le \mu_c f_n$); sliding with slip sign $\sigma$
+($f_t = -\sigma\mu_c f_n$). The simulator integrates the common 4-state
+$x = (s, u, \omega, v_T)$ in every mode; in rolling $v_T$ is carried along with
+$\dot v_T = a_{FT} - \omega v_{Fn} + d\dot\omega$, which keeps the no-slip identity.
+"""
+
+from __future__ import annotations
+
+import enum
+from typing import NamedTuple
+
+import jax.numpy as jnp
+
+from .._types import Array, ContactState
+from ._friction import support_friction
+from ._system import PushSystem
+
+__all__ = [
+    "ContactForce",
+    "Mode",
+    "contact_frame",
+    "contact_friction",
+    "finger_in_contact_frame",
+    "frictionless_vector_field",
+    "mode_vector_field",
+    "rolling_vector_field",
+    "select_mode",
+    "slip_velocity",
+    "sliding_vector_field",
+    "world_pose",
+]
+
+
+class Mode(enum.IntEnum):
+    """Contact mode, stored as an integer in jitted code."""
+
+    FRICTIONLESS = 0
+    ROLLING = 1
+    SLIDING_POSITIVE = 2  # slip velocity v_T - d ω - v_FT > 0, σ = +1
+    SLIDING_NEGATIVE = 3  # σ = -1
+
+
+class ContactForce(NamedTuple):
+    """Contact force on the object per unit mass (cm/s²): `f_n n + f_t T`."""
+
+    normal: Array
+    tangential: Array
+
+
+class FingerInputs(NamedTuple):
+    """Finger velocity and acceleration in the contact frame `(T, n)`."""
+
+    v_FT: Array
+    v_Fn: Array
+    a_FT: Array
+    a_Fn: Array
+
+
+def contact_frame(system: PushSystem, s) -> tuple[Array, Array, Array]:
+    """`(phi, n, T)` at finger arc length `s`: `phi = s / r`, `n = (cos, sin)`, `T = J n`."""
+    phi = s / system.finger_radius
+    n = jnp.stack([jnp.cos(phi), jnp.sin(phi)])
+    tangent = jnp.stack([-n[1], n[0]])
+    return phi, n, tangent
+
+
+def finger_in_contact_frame(system: PushSystem, s, v_F, a_F) -> FingerInputs:
+    """Project the world-frame finger velocity and acceleration on `(T, n)`."""
+    _, n, tangent = contact_frame(system, s)
+    return FingerInputs(
+        jnp.dot(v_F, tangent), jnp.dot(v_F, n), jnp.dot(a_F, tangent), jnp.dot(a_F, n)
+    )
+
+
+def contact_friction(system: PushSystem, u, omega, v_T, v_n) -> tuple[Array, Array, Array]:
+    r"""Support friction `(F_T, F_n, tau)` in the contact frame, per unit mass.
+
+    The body-frame centroid velocity is $v_b = -v_T\,t_b + v_n\,n_b$ (since
+    $T = -R(\theta)t_b$, $n = R(\theta)n_b$), and $F_T = -F_b\cdot t_b$,
+    $F_n = F_b\cdot n_b$. `u` is unused (friction does not depend on the contact
+    position) and kept for a uniform signature.
+    """
+    del u
+    t_b, n_b = system.edge_tangent, system.edge_normal
+    v_body = -v_T * t_b + v_n * n_b
+    force, torque = support_friction(
+        system.polygon, v_body, omega, system.support_mu, system.gravity
+    )
+    return -jnp.dot(force, t_b), jnp.dot(force, n_b), torque
+
+
+def _common(system: PushSystem, state: ContactState, v_F, a_F, friction=None):
+    s, u, omega, v_T = state
+    fin = finger_in_contact_frame(system, s, v_F, a_F)
+    v_n = fin.v_Fn - u * omega
+    friction = contact_friction if friction is None else friction
+    F_T, F_n, tau = friction(system, u, omega, v_T, v_n)
+    return s, u, omega, v_T, fin, F_T, F_n, tau
+
+
+def sliding_vector_field(
+    system: PushSystem, state: ContactState, v_F, a_F, sigma_mu, *, friction=None
+) -> tuple[Array, ContactForce]:
+    r"""Sliding contact with $f_t = -\sigma\mu_c f_n$; `sigma_mu` $= \sigma\mu_c$.
+
+    $K = a_{Fn} - 2\omega(v_T - v_{FT}) + (r + d)\omega^2$,
+    $\dot\omega = \dfrac{(u + \sigma\mu_c d)(K - F_n) + \tau}{\rho^2 + u(u + \sigma\mu_c d)}$,
+    $f_n = K - u\dot\omega - F_n$,
+    $\dot v_T = -\sigma\mu_c f_n + F_T - \omega(v_{Fn} - u\omega)$,
+    $\dot u = v_T - v_{FT} - (r + d)\omega$, $\dot s = r\omega$ (MODEL.md, "Sliding").
+    Returns `(d state / dt, ContactForce)`.
+
+    `friction` (every vector field here takes it): a callable with the signature of
+    `pushjax.contact_friction`, `(system, u, omega, v_T, v_n) -> (F_T, F_n, tau)`, used
+    in its place; default `None` is `contact_friction`. The observers pass a local
+    Taylor model of it (`pushjax._friction_jet`) to differentiate cheaply.
+    """
+    s, u, omega, v_T, fin, F_T, F_n, tau = _common(system, state, v_F, a_F, friction)
+    r, d, rho = system.finger_radius, system.d, system.rho
+    K = fin.a_Fn - 2.0 * omega * (v_T - fin.v_FT) + (r + d) * omega**2
+    lever = u + sigma_mu * d
+    omega_dot = (lever * (K - F_n) + tau) / (rho**2 + u * lever)
+    f_n = K - u * omega_dot - F_n
+    f_t = -sigma_mu * f_n
+    v_T_dot = f_t + F_T - omega * (fin.v_Fn - u * omega)
+    u_dot = v_T - fin.v_FT - (r + d) * omega
+    return jnp.stack([r * omega, u_dot, omega_dot, v_T_dot]), ContactForce(f_n, f_t)
+
+
+def frictionless_vector_field(
+    system: PushSystem, state: ContactState, v_F, a_F, *, friction=None
+) -> tuple[Array, ContactForce]:
+    r"""Frictionless contact: sliding with $\mu_c = 0$ (MODEL.md, "Frictionless contact").
+
+    $\dot\omega = (u(K - F_n) + \tau)/(u^2 + \rho^2)$, $\dot v_T = \omega(u\omega - v_{Fn}) + F_T$.
+    """
+    return sliding_vector_field(system, state, v_F, a_F, 0.0, friction=friction)
+
+
+def _rolling(system: PushSystem, state: ContactState, v_F, a_F, friction=None):
+    s, u, omega, v_T, fin, F_T, F_n, tau = _common(system, state, v_F, a_F, friction)
+    r, d, rho = system.finger_radius, system.d, system.rho
+    omega_dot = (u * fin.a_Fn - d * fin.a_FT + r * u * omega**2 + d * F_T - u * F_n + tau) / (
+        u**2 + d**2 + rho**2
+    )
+    f_n = fin.a_Fn - u * omega_dot + (r - d) * omega**2 - F_n
+    f_t = fin.a_FT + d * omega_dot - u * omega**2 - F_T
+    v_T_dot = fin.a_FT - omega * fin.v_Fn + d * omega_dot
+    return r * omega, -r * omega, omega_dot, v_T_dot, ContactForce(f_n, f_t)
+
+
+def rolling_vector_field(
+    system: PushSystem, state, v_F, a_F, *, friction=None
+) -> tuple[Array, ContactForce]:
+    r"""Rolling contact on MODEL.md's 3-state $(s, u, \omega)$.
+
+    $\dot u = -r\omega$, $v = v_F + \omega(d\,T - u\,n)$ (so $v_T = v_{FT} + d\omega$),
+    $\dot\omega = \dfrac{u a_{Fn} - d a_{FT} + r u\omega^2 + d F_T - u F_n + \tau}
+    {u^2 + d^2 + \rho^2}$,
+    $f_n = a_{Fn} - u\dot\omega + (r - d)\omega^2 - F_n$,
+    $f_t = a_{FT} + d\dot\omega - u\omega^2 - F_T$ (MODEL.md, "Rolling").
+    """
+    s, u, omega = state
+    v_T = jnp.dot(v_F, contact_frame(system, s)[2]) + system.d * omega
+    s_dot, u_dot, omega_dot, _, force = _rolling(
+        system, jnp.stack([s, u, omega, v_T]), v_F, a_F, friction
+    )
+    return jnp.stack([s_dot, u_dot, omega_dot]), force
+
+
+def mode_vector_field(
+    system: PushSystem, mode, state: ContactState, v_F, a_F, *, friction=None
+) -> tuple[Array, ContactForce]:
+    """The 4-state vector field and contact force of `mode` (a traced `Mode` integer).
+
+    `friction`: see `sliding_vector_field`.
+    """
+    mu_c = system.contact_mu
+    # mu_c may be inf (rolling only); the sliding branch is then unused, but an inf
+    # coefficient would make its (discarded) values and gradients NaN.
+    mu_finite = jnp.where(jnp.isfinite(mu_c), mu_c, 0.0)
+    sigma_mu = jnp.where(
+        mode == Mode.SLIDING_POSITIVE,
+        mu_finite,
+        jnp.where(mode == Mode.SLIDING_NEGATIVE, -mu_finite, 0.0),
+    )
+    slide, f_slide = sliding_vector_field(system, state, v_F, a_F, sigma_mu, friction=friction)
+    *roll, f_roll = _rolling(system, state, v_F, a_F, friction)
+    rolling = mode == Mode.ROLLING
+    field = jnp.where(rolling, jnp.stack(roll), slide)
+    force = ContactForce(
+        jnp.where(rolling, f_roll.normal, f_slide.normal),
+        jnp.where(rolling, f_roll.tangential, f_slide.tangential),
+    )
+    return field, force
+
+
+def slip_velocity(system: PushSystem, state: ContactState, v_F) -> Array:
+    """Slip of the object's contact point over the finger's, along `T`: `v_T - d ω - v_FT`."""
+    s, _, omega, v_T = state
+    return v_T - system.d * omega - jnp.dot(v_F, contact_frame(system, s)[2])
+
+
+def sliding_denominator(system: PushSystem, mode, u) -> Array:
+    """`ρ² + u (u + σ μ_c d)`: the sliding mode is ill-posed (Painlevé) where it is ≤ 0."""
+    mu_c = jnp.where(jnp.isfinite(system.contact_mu), system.contact_mu, 0.0)
+    sigma = jnp.where(
+        mode == Mode.SLIDING_POSITIVE, 1.0, jnp.where(mode == Mode.SLIDING_NEGATIVE, -1.0, 0.0)
+    )
+    return system.rho**2 + u * (u + sigma * mu_c * system.d)
+
+
+def select_mode(system: PushSystem, state: ContactState, v_F, a_F, slip_tol=1e-9) -> Array:
+    """Choose the contact mode at a state (the paper's Section 5).
+
+    - `contact_mu == 0`: frictionless.
+    - Nonzero slip (`|slip| > slip_tol · (|v_F| + 1)`): sliding with that slip's sign.
+    - Zero slip: hypothesise rolling and keep it if `|f_t| ≤ μ_c f_n`; otherwise slide
+      with `σ = -sign(f_t)`. Friction then pushes the way rolling needed, at its cone
+      limit, and the slip accelerates in the direction σ that it opposes.
+
+    Separation (`f_n < 0`) is not a mode: callers check `f_n` of the chosen mode.
+    """
+    mu_c = system.contact_mu
+    slip = slip_velocity(system, state, v_F)
+    _, f_roll = mode_vector_field(system, Mode.ROLLING, state, v_F, a_F)
+    cone_ok = jnp.abs(f_roll.tangential) <= mu_c * f_roll.normal
+    slide_by_force = jnp.where(f_roll.tangential > 0, Mode.SLIDING_NEGATIVE, Mode.SLIDING_POSITIVE)
+    stuck = jnp.where(cone_ok | jnp.isinf(mu_c), Mode.ROLLING, slide_by_force)
+    slipping = jnp.abs(slip) > slip_tol * (jnp.linalg.norm(v_F) + 1.0)
+    by_slip = jnp.where(slip > 0, Mode.SLIDING_POSITIVE, Mode.SLIDING_NEGATIVE)
+    mode = jnp.where(slipping, by_slip, stuck)
+    return jnp.where(mu_c == 0, Mode.FRICTIONLESS, mode).astype(jnp.int32)
+
+
+def world_pose(system: PushSystem, state: ContactState, p_F) -> Array:
+    r"""Object pose `(x, y, theta)` in the world.
+
+    `(x, y)` is the centroid, $p_c = p_F + (r + d)\,n + u\,T$, and
+    $\theta = \varphi - \angle n_b$ is the rotation taking the vertices as given (about
+    their centroid) to the world: a vertex $V$ is at $p_c + R(\theta)(V - \bar V)$.
+    """
+    s, u = state[0], state[1]
+    phi, n, tangent = contact_frame(system, s)
+    p_c = p_F + (system.finger_radius + system.d) * n + u * tangent
+    n_b = system.edge_normal
+    theta = phi - jnp.arctan2(n_b[1], n_b[0])
+    return jnp.stack([p_c[0], p_c[1], theta])

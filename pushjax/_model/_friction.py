@@ -1,0 +1,192 @@
+r"""Support friction of a planar polygon sliding on a table (the paper's Γ, MODEL.md).
+
+With uniform pressure and Coulomb friction of coefficient $\mu$, the force and torque
+about the centroid, per unit mass (cm/s² and cm²/s²), are
+
+$$F = -\frac{\mu g}{A}\int_B \hat v_q\,dA,\qquad
+  \tau = -\frac{\mu g}{A}\int_B q \times \hat v_q\,dA,$$
+
+where $q$ is relative to the centroid and $v_q = v + \omega J q$ (body frame).
+
+Three forms are used, each where it is accurate to float64 round-off:
+
+1. **Closed form** (instantaneous centre near the polygon). For $\omega \ne 0$ the
+   velocity field is a rotation about $c = J v/\omega$, $v_q = \omega J (q - c)$, so
+   $\int \hat v\,dA = \operatorname{sign}(\omega)\,J\,G(c)$ and
+   $\int q\times\hat v\,dA = \operatorname{sign}(\omega)\,(H(c) + c\cdot G(c))$ with
+   $G(c) = \int (q-c)/|q-c|\,dA$ and $H(c) = \int |q-c|\,dA$ evaluated exactly on a fan
+   of signed triangles $(c, V_i, V_{i+1})$ (MODEL.md gives the edge terms).
+2. **Far field** ($|c| > K R$, $R$ the circumradius). There $H + c\cdot G$ cancels
+   catastrophically (relative error $\sim 10^{-16}(|c|/R)^2$), but $\hat v_q$ is
+   analytic on the polygon, so a collapsed Gauss–Legendre rule on the centroid fan,
+   exact for polynomials of degree $2m-2$, converges like $(1/K)^{2m-1}$. With
+   $K = 10$, $m = 8$ both forms are accurate to ~1e-13 at the switch, so the switch is
+   invisible to `jax.grad`/`jax.jacfwd`.
+3. **Translation limit** ($\omega = 0$): the far-field rule evaluates it exactly,
+   $\int\hat v\,dA = A\,v/|v|$ and zero torque, with derivatives that are smooth across
+   $\omega = 0$ (no special case needed).
+
+**At rest** ($v = 0$ and $\omega = 0$) Coulomb friction is set-valued. pushjax
+returns zero force and zero torque there, with zero derivatives: the object is not
+sliding, so kinetic friction does no work. (Static friction is whatever the contact
+needs; the reduced dynamics never rest on the table while pushed.)
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .._types import Array, ScalarLike
+from ._geometry import Polygon
+
+__all__ = ["support_friction", "FAR_FIELD_RATIO"]
+
+#: Switch to the far-field rule when the instantaneous centre is farther than this
+#: many circumradii from the centroid.
+FAR_FIELD_RATIO = 10.0
+_GAUSS_ORDER = 8
+
+
+def _rot90(v):
+    return jnp.stack([-v[..., 1], v[..., 0]], axis=-1)
+
+
+def _cross(a, b):
+    return a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
+
+
+def _g_and_h(ccw_vertices: Array, c: Array) -> tuple[Array, Array]:
+    """Exact `G(c) = ∫(q-c)/|q-c| dA` and `H(c) = ∫|q-c| dA` over a polygon.
+
+    Fan of signed triangles `(c, a, b)` for each ccw edge a→b. With `t` the edge
+    direction, `h = (a-c)×(b-c)/|b-a|`, `τ = (·-c)·t`, `R = |·-c|`, `ê = (t_y, -t_x)`:
+
+        H += [h τ R + h³ asinh(τ/|h|)]_a^b / 6
+        G += [h² asinh(τ/|h|) ê + h R t]_a^b / 2
+
+    (polar integration about `c`, `τ = |h| tan θ`). An edge whose line passes through
+    `c` (h = 0) contributes nothing, but its terms' derivatives in `c` do not vanish.
+    """
+    a = ccw_vertices - c
+    b = jnp.roll(ccw_vertices, -1, axis=0) - c
+    chord = b - a
+    length = jnp.linalg.norm(chord, axis=-1)
+    t = chord / length[:, None]
+    h = _cross(a, b) / length
+    e_hat = jnp.stack([t[:, 1], -t[:, 0]], axis=-1)
+    degenerate = jnp.abs(h) <= 1e-14 * length
+    # asinh(τ/|h|) is inf/NaN for h = 0. Every term carrying it has a factor h² or h³,
+    # so value and h-derivative of those terms vanish there: zero the asinh only. The
+    # h τ R and h R t terms stay, as their h-derivatives (τ R, R t) do not vanish.
+    abs_h = jnp.where(degenerate, 1.0, jnp.abs(h))
+
+    def bracket(p):
+        tau = jnp.sum(p * t, axis=-1)
+        # |p| has a NaN gradient at p = 0 (c on a vertex); the term vanishes there.
+        r2 = jnp.sum(p * p, axis=-1)
+        r_safe = jnp.sqrt(jnp.where(r2 > 0, r2, 1.0))
+        r = jnp.where(r2 > 0, r_safe, 0.0)
+        ash = jnp.where(degenerate, 0.0, jnp.arcsinh(tau / abs_h))
+        h_term = (h * tau * r + h**3 * ash) / 6.0
+        g_term = (h**2 * ash)[:, None] * e_hat + (h * r)[:, None] * t
+        return h_term, g_term / 2.0
+
+    hb, gb = bracket(b)
+    ha, ga = bracket(a)
+    return jnp.sum(gb - ga, axis=0), jnp.sum(hb - ha)
+
+
+def _gauss_fan_rule(ccw_vertices: Array, order: int) -> tuple[Array, Array]:
+    """Nodes `(m, 2)` and weights `(m,)` of a collapsed Gauss rule on the centroid fan.
+
+    Triangle `(0, A, B)` is the image of the unit square under
+    `q = x((1-y)A + yB)`, with Jacobian `x (A×B)`. Signed weights make the fan exact
+    for non-convex polygons too.
+    """
+    xg, wg = np.polynomial.legendre.leggauss(order)
+    xg, wg = 0.5 * (xg + 1.0), 0.5 * wg
+    x, y = np.meshgrid(xg, xg, indexing="ij")
+    w = np.outer(wg, wg) * x
+    x, y, w = (jnp.asarray(z.ravel()) for z in (x, y, w))
+    a = ccw_vertices
+    b = jnp.roll(ccw_vertices, -1, axis=0)
+    pts = x[None, :, None] * (
+        (1 - y)[None, :, None] * a[:, None, :] + y[None, :, None] * b[:, None, :]
+    )
+    wts = w[None, :] * _cross(a, b)[:, None]
+    return pts.reshape(-1, 2), wts.reshape(-1)
+
+
+def _integrals_closed(polygon: Polygon, velocity: Array, omega: Array):
+    """`(∫v̂ dA, ∫q×v̂ dA)` from the exact `G`, `H`; needs `omega != 0`."""
+    c = _rot90(velocity) / omega
+    g, h = _g_and_h(polygon.ccw_vertices, c)
+    sgn = jnp.sign(omega)
+    return sgn * _rot90(g), sgn * (h + jnp.dot(c, g))
+
+
+def _integrals_quadrature(polygon: Polygon, velocity: Array, omega: Array):
+    """`(∫v̂ dA, ∫q×v̂ dA)` by the fan Gauss rule; needs `v_q != 0` on the polygon."""
+    q, w = _gauss_fan_rule(polygon.ccw_vertices, _GAUSS_ORDER)
+    # Components kept apart and one rsqrt per node: this is the hot loop of a batched
+    # simulation, and XLA:CPU vectorises it far better than norms over (m, 2) arrays.
+    qx, qy = q[:, 0], q[:, 1]
+    ax = velocity[0] - omega * qy
+    ay = velocity[1] + omega * qx
+    inv = jax.lax.rsqrt(ax * ax + ay * ay)
+    hx, hy = ax * inv, ay * inv
+    return jnp.stack([jnp.dot(w, hx), jnp.dot(w, hy)]), jnp.dot(w, qx * hy - qy * hx)
+
+
+def support_friction(
+    polygon: Polygon,
+    velocity: Array,
+    omega: ScalarLike,
+    mu: ScalarLike,
+    gravity: ScalarLike = 981.0,
+) -> tuple[Array, Array]:
+    r"""Support friction force and torque on a sliding polygon, per unit mass.
+
+    **Arguments** (all in the polygon's body frame, see `pushjax.Polygon`):
+
+    - `polygon`: the object.
+    - `velocity`: `(2,)` centroid velocity, cm/s.
+    - `omega`: angular velocity, rad/s (counter-clockwise positive).
+    - `mu`: support friction coefficient μ.
+    - `gravity`: g, cm/s² (981 by default, the paper's units).
+
+    **Returns** `(force, torque)`: `force` `(2,)` in cm/s² and `torque` about the
+    centroid in cm²/s², both per unit mass:
+    $F = -(\mu g/A)\int_B \hat v_q\,dA$, $\tau = -(\mu g/A)\int_B q\times\hat v_q\,dA$
+    (the paper's Γ, MODEL.md "Support friction").
+
+    Exact closed form when the instantaneous centre $c = Jv/\omega$ is within
+    `FAR_FIELD_RATIO` circumradii of the centroid, a high-order fan quadrature of the
+    (then analytic) integrand beyond, which includes the translation limit
+    $\omega = 0$. Zero at rest ($v = 0$, $\omega = 0$), see the module docstring.
+    Pure and single-sample: `jax.vmap` it over velocities.
+    """
+    velocity = jnp.asarray(velocity, dtype=float)
+    omega = jnp.asarray(omega, dtype=float)
+    radius = polygon.circumradius
+    speed2 = jnp.sum(velocity**2)
+    at_rest = (speed2 == 0.0) & (omega == 0.0)
+    far = (speed2 > (FAR_FIELD_RATIO * radius * omega) ** 2) & ~at_rest
+    # Double-where: each branch sees inputs where its formula is finite, so the
+    # unselected branch cannot put NaN into the gradient of the selected one.
+    # Closed form divides by omega (NaN at omega = 0): give it a centre at the centroid.
+    v_near = jnp.where(far | at_rest, 0.0, velocity)
+    w_near = jnp.where(far | at_rest, 1.0, omega)
+    # Quadrature normalises v_q, which may vanish inside the polygon: give it a translation.
+    v_far = jnp.where(far, velocity, jnp.array([1.0, 0.0]))
+    w_far = jnp.where(far, omega, 0.0)
+    lin_c, ang_c = _integrals_closed(polygon, v_near, w_near)
+    lin_q, ang_q = _integrals_quadrature(polygon, v_far, w_far)
+    lin = jnp.where(far, lin_q, lin_c)
+    ang = jnp.where(far, ang_q, ang_c)
+    scale = -mu * gravity / polygon.area
+    force = jnp.where(at_rest, 0.0, scale * lin)
+    torque = jnp.where(at_rest, 0.0, scale * ang)
+    return force, torque

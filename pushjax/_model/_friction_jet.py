@@ -1,0 +1,198 @@
+r"""Second-order Taylor model ("jet") of support friction in the contact frame.
+
+The GHO observer needs $\partial\Phi/\partial x$, where $\Phi$ stacks Lie derivatives
+of the vector field up to order $n - 1$. Support friction enters the field through
+$z = (v_T, v_n, \omega)$ only, so $\partial\Phi/\partial x$ needs derivatives of
+friction up to order $n - 2$ (two for frictionless contact, one for rolling). Nested
+forward differentiation of `pushjax.support_friction` itself is exact but costly: its
+far-field branch is a 448-node quadrature, and order-4 nesting through it makes both
+the program (XLA compile time) and its run time large. Here, instead, friction is
+expanded once per evaluation point $z_0$,
+
+$$\hat\Gamma(z) = \Gamma(z_0) + D\Gamma(z_0)\,\delta + \tfrac12 D^2\Gamma(z_0)[\delta, \delta],
+  \qquad \delta = z - z_0,$$
+
+and the Lie derivatives are taken through $\hat\Gamma$, a cheap polynomial. Every
+derivative of order $\le 2$ at $z_0$ is unchanged, so $\Phi$ and $\partial\Phi/\partial x$
+at the point are *exact* (not approximations); only third and higher derivatives
+(never needed) differ.
+
+**How the coefficients are computed** (body frame, $y = (v_x, v_y, \omega)$, then
+rotated into the contact frame by the linear maps of `pushjax.contact_friction`):
+
+- near field (instantaneous centre within `FAR_FIELD_RATIO` circumradii): forward
+  differentiation of the exact closed forms $G(c)$, $H(c)$ in the centre $c$, then the
+  chain rule through $c = Jv/\omega$ (see `_closed_jet`);
+- far field: the same fan Gauss rule as `support_friction`, differentiated by hand
+  node by node (friction is the gradient of $\int|v_q|\,dA$, see `_far_jet`);
+- at rest: zero, as `support_friction` (zero value and derivatives).
+
+The branch is a `lax.cond`: one branch runs for a single sample; under `vmap` with a
+batched predicate XLA evaluates both and selects, as `support_friction` does.
+The two branches agree to ~1e-13 at the switch (`pushjax._friction` docs).
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+from jax import lax
+
+from .._types import Array
+from ._friction import _GAUSS_ORDER, FAR_FIELD_RATIO, _g_and_h, _gauss_fan_rule
+from ._geometry import Polygon
+from ._system import PushSystem
+
+__all__ = ["FrictionJet", "friction_jet", "support_friction_jet"]
+
+
+def _value_jacobian_hessian(fn, x):
+    """`fn(x)`, `∂fn/∂x` and `∂²fn/∂x²` in one nested forward pass."""
+
+    def with_jacobian(x):
+        jac, value = jax.jacfwd(lambda x: (fn(x), fn(x)), has_aux=True)(x)
+        return jac, (jac, value)
+
+    hess, (jac, value) = jax.jacfwd(with_jacobian, has_aux=True)(x)
+    return value, jac, hess
+
+
+def _quadratic(value, jac, hess, centre):
+    """The map `x -> value + jac δ + ½ hess[δ, δ]`, `δ = x - centre`."""
+
+    def model(x):
+        d = x - centre
+        return value + jac @ d + 0.5 * jnp.einsum("ojk,j,k->o", hess, d, d)
+
+    return model
+
+
+def _closed_jet(polygon: Polygon, velocity: Array, omega: Array):
+    r"""Value, Jacobian, Hessian of `(∫v̂ dA, ∫q×v̂ dA)` from the closed form (ω ≠ 0).
+
+    With $c = Jv/\omega$: $\int\hat v = \operatorname{sign}\omega\,J G(c)$ and
+    $\int q\times\hat v = \operatorname{sign}\omega\,(H(c) + c\cdot G(c))$. The exact
+    $(G, H)$ are differentiated in the two coordinates of $c$ only (a smaller program
+    than differentiating in $(v, \omega)$ through the division), and the chain rule
+    through $c(v, \omega)$ is taken on their quadratic model, which is exact to
+    second order.
+    """
+
+    def gh(c):
+        g, h = _g_and_h(polygon.ccw_vertices, c)
+        return jnp.concatenate([g, h[None]])
+
+    c0 = jnp.stack([-velocity[1], velocity[0]]) / omega
+    model = _quadratic(*_value_jacobian_hessian(gh, c0), c0)
+    sign = jnp.sign(omega)
+
+    def integrals(y):
+        c = jnp.stack([-y[1], y[0]]) / y[2]
+        m = model(c)
+        g, h = m[:2], m[2]
+        return sign * jnp.stack([-g[1], g[0], h + jnp.dot(c, g)])
+
+    return _value_jacobian_hessian(integrals, jnp.concatenate([velocity, omega[None]]))
+
+
+def _far_jet(polygon: Polygon, velocity: Array, omega: Array):
+    r"""Value, Jacobian, Hessian of the far-field quadrature, per-node closed forms.
+
+    Friction is a gradient: $(\int\hat v, \int q\times\hat v) = \nabla_y\Psi$ with
+    $\Psi(y) = \int |v_q|\,dA$, $v_q = A_q y$, $A_q = [I \mid Jq]$. Per node, with
+    $N = v_q/|v_q|$, $N^\perp = JN$, $g = A_q^\top N$ and $p = A_q^\top N^\perp$, the
+    derivatives of $|v_q|$ are $g$, $p p^\top/|v_q|$ (the 2-D projector
+    $I - NN^\top = N^\perp N^{\perp\top}$) and
+    $-(p_j p_k g_l + p_j p_l g_k + p_k p_l g_j)/|v_q|^2$.
+    """
+    nodes, weights = _gauss_fan_rule(polygon.ccw_vertices, _GAUSS_ORDER)
+    qx, qy = nodes[:, 0], nodes[:, 1]
+    yx = velocity[0] - omega * qy
+    yy = velocity[1] + omega * qx
+    inv = lax.rsqrt(yx * yx + yy * yy)
+    nx, ny = yx * inv, yy * inv
+    g = jnp.stack([nx, ny, qx * ny - qy * nx], axis=-1)  # (m, 3)
+    p = jnp.stack([-ny, nx, qx * nx + qy * ny], axis=-1)
+    value = weights @ g
+    jac = jnp.einsum("i,ij,ik->jk", weights * inv, p, p)
+    m = jnp.einsum("i,ij,ik,il->jkl", weights * inv * inv, p, p, g)  # symmetric in (j, k)
+    hess = -(m + jnp.transpose(m, (0, 2, 1)) + jnp.transpose(m, (2, 0, 1)))
+    return value, jac, hess
+
+
+def support_friction_jet(polygon: Polygon, velocity, omega, mu, gravity=981.0):
+    r"""`pushjax.support_friction` and its first two derivatives, body frame.
+
+    Returns `(value, jacobian, hessian)` of `y = (v_x, v_y, ω) -> (F_x, F_y, τ)`, shapes
+    `(3,)`, `(3, 3)`, `(3, 3, 3)` (`hessian[o, j, k]` $= \partial^2 F_o/\partial y_j\partial y_k$),
+    per unit mass (cm/s², cm²/s²). Same branches and guards as `support_friction`.
+    """
+    velocity = jnp.asarray(velocity, dtype=float)
+    omega = jnp.asarray(omega, dtype=float)
+    speed2 = jnp.sum(velocity**2)
+    at_rest = (speed2 == 0.0) & (omega == 0.0)
+    far = (speed2 > (FAR_FIELD_RATIO * polygon.circumradius * omega) ** 2) & ~at_rest
+    # Double-where, as in support_friction: the closed form divides by ω (NaN at ω = 0)
+    # and the quadrature normalises v_q (NaN where it vanishes); under vmap both
+    # branches run, so each sees inputs where it is finite.
+    v_near = jnp.where(far | at_rest, 0.0, velocity)
+    w_near = jnp.where(far | at_rest, 1.0, omega)
+    v_far = jnp.where(far, velocity, jnp.array([1.0, 0.0]))
+    w_far = jnp.where(far, omega, 0.0)
+    value, jac, hess = lax.cond(
+        far,
+        lambda: _far_jet(polygon, v_far, w_far),
+        lambda: _closed_jet(polygon, v_near, w_near),
+    )
+    scale = jnp.where(at_rest, 0.0, -mu * gravity / polygon.area)
+    return scale * value, scale * jac, scale * hess
+
+
+class FrictionJet(NamedTuple):
+    r"""Second-order Taylor model of `pushjax.contact_friction` at `centre`.
+
+    `centre` is $z_0 = (v_T, v_n, \omega)$; `value`, `jacobian` and `hessian` are
+    $(F_T, F_n, \tau)$ and its first and second derivatives with respect to $z$ there.
+    Call it with `contact_friction`'s signature, `jet(system, u, omega, v_T, v_n)`, to
+    pass it as the `friction=` argument of the vector fields in `pushjax._dynamics`.
+    """
+
+    centre: Array
+    value: Array
+    jacobian: Array
+    hessian: Array
+
+    def __call__(self, system, u, omega, v_T, v_n):
+        del system, u
+        model = _quadratic(self.value, self.jacobian, self.hessian, self.centre)
+        out = model(jnp.stack([v_T, v_n, omega]))
+        return out[0], out[1], out[2]
+
+
+def friction_jet(system: PushSystem, v_T, v_n, omega) -> FrictionJet:
+    r"""The `FrictionJet` of `pushjax.contact_friction` at $(v_T, v_n, \omega)$.
+
+    Contact-frame maps (see `contact_friction`): body velocity
+    $v_b = -v_T\,t_b + v_n\,n_b$, and $F_T = -F_b\cdot t_b$, $F_n = F_b\cdot n_b$.
+    """
+    t_b, n_b = system.edge_tangent, system.edge_normal
+    # y = L z with z = (v_T, v_n, ω); output = P (F_x, F_y, τ).
+    lin_in = jnp.array(
+        [[-t_b[0], n_b[0], 0.0], [-t_b[1], n_b[1], 0.0], [0.0, 0.0, 1.0]], dtype=float
+    )
+    lin_out = jnp.array(
+        [[-t_b[0], -t_b[1], 0.0], [n_b[0], n_b[1], 0.0], [0.0, 0.0, 1.0]], dtype=float
+    )
+    z = jnp.stack([jnp.asarray(v_T, float), jnp.asarray(v_n, float), jnp.asarray(omega, float)])
+    y = lin_in @ z
+    value, jac, hess = support_friction_jet(
+        system.polygon, y[:2], y[2], system.support_mu, system.gravity
+    )
+    return FrictionJet(
+        centre=z,
+        value=lin_out @ value,
+        jacobian=lin_out @ jac @ lin_in,
+        hessian=jnp.einsum("po,ojk,ja,kb->pab", lin_out, hess, lin_in, lin_in),
+    )

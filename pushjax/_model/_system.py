@@ -1,0 +1,158 @@
+"""The pushing system: object, contact edge, finger, friction and gravity.
+
+`PushSystem` is the immutable parameter pytree every model function takes first.
+It is validated once, at construction, outside `jit`.
+"""
+
+from __future__ import annotations
+
+import math
+import operator
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+
+from .._types import Array
+from ._geometry import Finger, Polygon
+
+__all__ = ["PushSystem", "OBSERVED_CONTACTS", "known_contact"]
+
+#: The contact modes an observer or estimator can take as known.
+OBSERVED_CONTACTS = ("frictionless", "rolling")
+
+
+def _number(value, where: str, *, positive=False, nonnegative=False, allow_inf=False) -> float:
+    if isinstance(value, bool):
+        raise ValueError(f"{where}: must be a number, got {value!r}")
+    try:
+        x = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{where}: must be a number, got {value!r}") from None
+    if math.isnan(x) or (math.isinf(x) and not (allow_inf and x > 0)):
+        raise ValueError(f"{where}: must be finite{' or inf' if allow_inf else ''}, got {x}")
+    if positive and not x > 0:
+        raise ValueError(f"{where}: must be > 0, got {x}")
+    if nonnegative and not x >= 0:
+        raise ValueError(f"{where}: must be >= 0, got {x}")
+    return x
+
+
+class PushSystem(eqx.Module):
+    """A disk finger pushing one edge of a polygon on a table (MODEL.md).
+
+    **Arguments**
+
+    - `polygon`: the object, a `pushjax.Polygon` (or its vertices).
+    - `edge`: index of the contact edge, from `vertices[edge]` to `vertices[edge+1]`
+      in the order given. Its line must have the centroid strictly on its inner side
+      (`d > 0`).
+    - `finger_radius`: `r` > 0, cm.
+    - `support_mu`: support friction coefficient μ ≥ 0.
+    - `contact_mu`: finger–object friction μ_c ≥ 0: `0` is frictionless contact,
+      `inf` allows rolling only.
+    - `gravity`: g > 0, cm/s² (default 981).
+    - `mass`: object mass in grams (default 100); only used to report forces in dyn.
+    """
+
+    polygon: Polygon
+    edge: Array
+    finger_radius: Array
+    support_mu: Array
+    contact_mu: Array
+    gravity: Array
+    mass: Array
+
+    def __init__(
+        self,
+        polygon,
+        edge: int = 0,
+        finger_radius=1.0,
+        support_mu=0.3,
+        contact_mu=0.0,
+        gravity=981.0,
+        mass=100.0,
+    ):
+        if not isinstance(polygon, Polygon):
+            polygon = Polygon(polygon, where="object.vertices")
+        n = polygon.num_edges
+        try:
+            if isinstance(edge, bool):
+                raise TypeError
+            edge = operator.index(edge)
+        except TypeError:
+            raise ValueError(
+                f"object.contact_edge: must be an integer edge index, got {edge!r}"
+            ) from None
+        if not 0 <= edge < n:
+            raise ValueError(f"object.contact_edge: must be in 0..{n - 1}, got {edge}")
+        d = float(polygon.edge_distance[edge])
+        if d <= 1e-12 * float(polygon.circumradius):
+            raise ValueError(
+                f"object.contact_edge: edge {edge} has the centroid on or outside its line "
+                f"(d = {d:.4g} cm); the finger must push an edge with d > 0"
+            )
+        self.polygon = polygon
+        self.edge = jnp.asarray(edge)
+        self.finger_radius = Finger(finger_radius).radius
+        self.support_mu = jnp.asarray(_number(support_mu, "friction.support", nonnegative=True))
+        self.contact_mu = jnp.asarray(
+            _number(contact_mu, "friction.contact", nonnegative=True, allow_inf=True)
+        )
+        self.gravity = jnp.asarray(_number(gravity, "friction.gravity", positive=True))
+        self.mass = jnp.asarray(_number(mass, "object.mass", positive=True))
+
+    # Edge quantities of MODEL.md, gathered so that `edge` may be batched.
+    @property
+    def d(self) -> Array:
+        return self.polygon.edge_distance[self.edge]
+
+    @property
+    def u_lo(self) -> Array:
+        return self.polygon.edge_u_lo[self.edge]
+
+    @property
+    def u_hi(self) -> Array:
+        return self.polygon.edge_u_hi[self.edge]
+
+    @property
+    def rho(self) -> Array:
+        return self.polygon.radius_of_gyration
+
+    @property
+    def edge_tangent(self) -> Array:
+        return self.polygon.edge_tangent[self.edge]
+
+    @property
+    def edge_normal(self) -> Array:
+        return self.polygon.edge_normal[self.edge]
+
+
+def known_contact(system: PushSystem, contact: str | None, where: str, who: str) -> str:
+    """The contact mode an observer or estimator assumes (one of `OBSERVED_CONTACTS`).
+
+    `contact` if given; else from `system.contact_mu`: 0 is frictionless, inf is
+    rolling. A finite nonzero μ_c allows sliding, so the mode is not known; that, a
+    traced μ_c, or an unknown name raises `ValueError` naming `where` (e.g.
+    `"observer.contact"`); `who` names the model in the message.
+    """
+    if contact is None:
+        try:
+            mu_c = float(system.contact_mu)
+        except jax.errors.ConcretizationTypeError:
+            raise ValueError(
+                f"{where}: system.contact_mu is traced; pass contact='frictionless' or "
+                "'rolling'"
+            ) from None
+        if mu_c == 0.0:
+            contact = "frictionless"
+        elif math.isinf(mu_c):
+            contact = "rolling"
+        else:
+            raise ValueError(
+                f"{where}: contact friction {mu_c} allows sliding; {who} needs a known "
+                "mode, pass contact='frictionless' or 'rolling'"
+            )
+    if contact not in OBSERVED_CONTACTS:
+        raise ValueError(f"{where}: must be one of {OBSERVED_CONTACTS}, got {contact!r}")
+    return contact
