@@ -1,4 +1,4 @@
-r"""Simulation: compilation caching, batching, per-trial outcomes, analytic invariants.
+r"""Simulation: no recompilation, batching, per-trial outcomes, analytic invariants.
 
 Every simulation here shares one static configuration (a heptagon, pushes of two
 segments, `NUM_SAMPLES` samples, default tolerances), so `pushjax.simulate` compiles
@@ -18,6 +18,7 @@ import pytest
 
 import pushjax
 from pushjax import Outcome
+from pushjax._simulation import _simulate as _simulate_module
 
 NUM_SAMPLES = 41
 DURATION = jnp.asarray(0.5)
@@ -147,9 +148,13 @@ def _check_batch(system, trials, solo, names):
 
 
 def test_no_recompilation_for_new_values(system, solo, caplog):
-    """A second call with new values of the same shapes reuses the compiled program."""
-    cache = getattr(getattr(pushjax.simulate, "_cached", None), "_cache_size", None)
-    before = cache() if cache else None
+    """A second call with new values of the same shapes reuses the compiled program.
+
+    Counted two ways: the traces of the jitted `_simulate` (it is wrapped in
+    `eqx.debug.assert_max_traces`), and JAX's compile log.
+    """
+    traces = eqx.debug.get_num_traces(_simulate_module._simulate)
+    assert traces >= 1  # the `solo` runs traced it: the count is live
     other = _system(support_mu=0.1)  # a new system: the same pytree of arrays
     push = pushjax.Push([1.0, 4.0], [[0.5, 1.0, 2.0], [0.125, -3.0, 0.0]])
     state = pushjax.initial_state(other, push, -0.2, PHI + 0.1, omega=0.3)
@@ -158,8 +163,7 @@ def test_no_recompilation_for_new_values(system, solo, caplog):
         jax.block_until_ready(traj)
     compiles = [r.getMessage() for r in caplog.records if "Compiling" in r.getMessage()]
     assert not [m for m in compiles if "simulate" in m], compiles
-    if cache:
-        assert cache() == before
+    assert eqx.debug.get_num_traces(_simulate_module._simulate) == traces
     assert int(traj.outcome) == Outcome.COMPLETED
     assert float(traj.t[-1]) == 0.375
 

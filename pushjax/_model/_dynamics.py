@@ -1,4 +1,4 @@
-r"""Reduced dynamics of the disk–polygon push, per contact mode (MODEL.md).
+r"""Reduced dynamics of the disk–polygon push, per contact mode (docs: Model, "Contact modes").
 
 Every function here is pure and single-sample: `(system, state, finger inputs)`.
 
@@ -35,6 +35,7 @@ from ._friction import support_friction
 from ._system import PushSystem
 
 __all__ = [
+    "SLIP_TOLERANCE",
     "ContactForce",
     "Mode",
     "contact_frame",
@@ -50,8 +51,25 @@ __all__ = [
 ]
 
 
+#: Relative tolerance on a contact velocity (cm/s): a slip `v_T - d ω - v_FT` (or a
+#: normal velocity mismatch, in `initial_state`) below `SLIP_TOLERANCE · (1 + |v_F|)`
+#: counts as zero. Round-off in building the state from a world-frame velocity leaves
+#: ~1e-15 relative; 1e-9 sits well above it, and far below any slip that matters
+#: (1e-9 cm/s moves the contact by 1e-9 cm in a second).
+SLIP_TOLERANCE = 1e-9
+
+
 class Mode(enum.IntEnum):
-    """Contact mode, stored as an integer in jitted code."""
+    r"""Contact mode between finger and object, stored as an integer in jitted code.
+
+    - `FRICTIONLESS` (0): $f_t = 0$ ($\mu_c = 0$).
+    - `ROLLING` (1): no slip, $v_T = v_{FT} + d\omega$, while $|f_t| \le \mu_c f_n$.
+    - `SLIDING_POSITIVE` (2): slip velocity $v_T - d\omega - v_{FT} > 0$, $\sigma = +1$,
+      $f_t = -\mu_c f_n$.
+    - `SLIDING_NEGATIVE` (3): slip velocity $< 0$, $\sigma = -1$, $f_t = +\mu_c f_n$.
+
+    `Trajectory.mode` holds these values; `pushjax.select_mode` chooses one.
+    """
 
     FRICTIONLESS = 0
     ROLLING = 1
@@ -60,7 +78,14 @@ class Mode(enum.IntEnum):
 
 
 class ContactForce(NamedTuple):
-    """Contact force on the object per unit mass (cm/s²): `f_n n + f_t T`."""
+    r"""Contact force of the finger on the object, per unit mass: `f_n n + f_t T`.
+
+    - `normal`: $f_n$, along $n$ (into the object), cm/s²; $\ge 0$ while in contact.
+    - `tangential`: $f_t$, along $T = Jn$, cm/s².
+
+    Returned by the vector fields; `pushjax.Trajectory` reports the same components
+    in dyn (times the object's mass).
+    """
 
     normal: Array
     tangential: Array
@@ -76,7 +101,18 @@ class FingerInputs(NamedTuple):
 
 
 def contact_frame(system: PushSystem, s) -> tuple[Array, Array, Array]:
-    """`(phi, n, T)` at finger arc length `s`: `phi = s / r`, `n = (cos, sin)`, `T = J n`."""
+    r"""The contact frame at finger arc length `s` (docs: Model, "The contact on the finger").
+
+    **Arguments**
+
+    - `system`: the `pushjax.PushSystem` (its finger radius $r$ is used).
+    - `s`: arc length of the contact on the finger, cm.
+
+    **Returns** `(phi, n, T)`: the polar angle $\varphi = s/r$ (rad), the unit normal
+    $n = (\cos\varphi, \sin\varphi)$ from the finger centre into the object, and the
+    tangent $T = Jn = (-\sin\varphi, \cos\varphi)$, world frame, shapes `()`, `(2,)`,
+    `(2,)`.
+    """
     phi = s / system.finger_radius
     n = jnp.stack([jnp.cos(phi), jnp.sin(phi)])
     tangent = jnp.stack([-n[1], n[0]])
@@ -84,7 +120,18 @@ def contact_frame(system: PushSystem, s) -> tuple[Array, Array, Array]:
 
 
 def finger_in_contact_frame(system: PushSystem, s, v_F, a_F) -> FingerInputs:
-    """Project the world-frame finger velocity and acceleration on `(T, n)`."""
+    r"""The finger's velocity and acceleration in the contact frame $(T, n)$ at `s`.
+
+    **Arguments**
+
+    - `system`: the `pushjax.PushSystem`.
+    - `s`: contact arc length on the finger, cm.
+    - `v_F`, `a_F`: `(2,)` finger velocity (cm/s) and acceleration (cm/s²), world frame.
+
+    **Returns** a `FingerInputs` named tuple `(v_FT, v_Fn, a_FT, a_Fn)`:
+    $v_F\cdot T$, $v_F\cdot n$ (cm/s), $a_F\cdot T$, $a_F\cdot n$ (cm/s²). (The paper's
+    normal components are $v_{FN} = -v_{Fn}$, $a_{FN} = -a_{Fn}$.)
+    """
     _, n, tangent = contact_frame(system, s)
     return FingerInputs(
         jnp.dot(v_F, tangent), jnp.dot(v_F, n), jnp.dot(a_F, tangent), jnp.dot(a_F, n)
@@ -94,10 +141,20 @@ def finger_in_contact_frame(system: PushSystem, s, v_F, a_F) -> FingerInputs:
 def contact_friction(system: PushSystem, u, omega, v_T, v_n) -> tuple[Array, Array, Array]:
     r"""Support friction `(F_T, F_n, tau)` in the contact frame, per unit mass.
 
+    **Arguments**
+
+    - `system`: the `pushjax.PushSystem` (polygon, contact edge, μ, g).
+    - `u`: contact position on the edge, cm. Unused (friction does not depend on the
+      contact position); kept for a uniform signature.
+    - `omega`: angular velocity ω, rad/s.
+    - `v_T`, `v_n`: the centroid velocity's components along $T$ and $n$, cm/s.
+
+    **Returns** `(F_T, F_n, tau)`: the friction force along $T$ and $n$ (cm/s²) and its
+    torque about the centroid (cm²/s²), from `pushjax.support_friction`.
+
     The body-frame centroid velocity is $v_b = -v_T\,t_b + v_n\,n_b$ (since
     $T = -R(\theta)t_b$, $n = R(\theta)n_b$), and $F_T = -F_b\cdot t_b$,
-    $F_n = F_b\cdot n_b$. `u` is unused (friction does not depend on the contact
-    position) and kept for a uniform signature.
+    $F_n = F_b\cdot n_b$ (docs: Model, "Support friction").
     """
     del u
     t_b, n_b = system.edge_tangent, system.edge_normal
@@ -126,13 +183,22 @@ def sliding_vector_field(
     $\dot\omega = \dfrac{(u + \sigma\mu_c d)(K - F_n) + \tau}{\rho^2 + u(u + \sigma\mu_c d)}$,
     $f_n = K - u\dot\omega - F_n$,
     $\dot v_T = -\sigma\mu_c f_n + F_T - \omega(v_{Fn} - u\omega)$,
-    $\dot u = v_T - v_{FT} - (r + d)\omega$, $\dot s = r\omega$ (MODEL.md, "Sliding").
-    Returns `(d state / dt, ContactForce)`.
+    $\dot u = v_T - v_{FT} - (r + d)\omega$, $\dot s = r\omega$ (docs: Model, "Sliding").
 
-    `friction` (every vector field here takes it): a callable with the signature of
-    `pushjax.contact_friction`, `(system, u, omega, v_T, v_n) -> (F_T, F_n, tau)`, used
-    in its place; default `None` is `contact_friction`. The observers pass a local
-    Taylor model of it (`pushjax._friction_jet`) to differentiate cheaply.
+    **Arguments**
+
+    - `system`: the `pushjax.PushSystem`.
+    - `state`: `(4,)` reduced state $(s, u, \omega, v_T)$ (cm, cm, rad/s, cm/s).
+    - `v_F`, `a_F`: `(2,)` finger velocity (cm/s) and acceleration (cm/s²), world frame.
+    - `sigma_mu`: $\sigma\mu_c$, the slip sign times the contact friction coefficient
+      (0 gives frictionless contact).
+    - `friction` (every vector field here takes it): a callable with the signature of
+      `pushjax.contact_friction`, `(system, u, omega, v_T, v_n) -> (F_T, F_n, tau)`,
+      used in its place; default `None` is `contact_friction`. The observers pass a
+      local Taylor model of it (`pushjax.friction_jet`) to differentiate cheaply.
+
+    **Returns** `(d state / dt, ContactForce)`: the `(4,)` time derivative of `state`
+    and the contact force $(f_n, f_t)$ per unit mass (cm/s²).
     """
     s, u, omega, v_T, fin, F_T, F_n, tau = _common(system, state, v_F, a_F, friction)
     r, d, rho = system.finger_radius, system.d, system.rho
@@ -149,9 +215,22 @@ def sliding_vector_field(
 def frictionless_vector_field(
     system: PushSystem, state: ContactState, v_F, a_F, *, friction=None
 ) -> tuple[Array, ContactForce]:
-    r"""Frictionless contact: sliding with $\mu_c = 0$ (MODEL.md, "Frictionless contact").
+    r"""Frictionless contact: sliding with $\mu_c = 0$ (docs: Model, "Frictionless contact").
 
-    $\dot\omega = (u(K - F_n) + \tau)/(u^2 + \rho^2)$, $\dot v_T = \omega(u\omega - v_{Fn}) + F_T$.
+    With $K = a_{Fn} - 2\omega(v_T - v_{FT}) + (r + d)\omega^2$:
+    $\dot\omega = (u(K - F_n) + \tau)/(u^2 + \rho^2)$,
+    $\dot v_T = \omega(u\omega - v_{Fn}) + F_T$, $\dot u = v_T - v_{FT} - (r + d)\omega$,
+    $\dot s = r\omega$, and $f_n = K - u\dot\omega - F_n$, $f_t = 0$.
+
+    **Arguments**
+
+    - `system`: the `pushjax.PushSystem`.
+    - `state`: `(4,)` reduced state $(s, u, \omega, v_T)$ (cm, cm, rad/s, cm/s).
+    - `v_F`, `a_F`: `(2,)` finger velocity (cm/s) and acceleration (cm/s²), world frame.
+    - `friction`: see `sliding_vector_field`.
+
+    **Returns** `(d state / dt, ContactForce)`: the `(4,)` time derivative and the
+    contact force per unit mass (cm/s²).
     """
     return sliding_vector_field(system, state, v_F, a_F, 0.0, friction=friction)
 
@@ -171,13 +250,24 @@ def _rolling(system: PushSystem, state: ContactState, v_F, a_F, friction=None):
 def rolling_vector_field(
     system: PushSystem, state, v_F, a_F, *, friction=None
 ) -> tuple[Array, ContactForce]:
-    r"""Rolling contact on MODEL.md's 3-state $(s, u, \omega)$.
+    r"""Rolling contact (no slip) on the 3-state $(s, u, \omega)$ (docs: Model, "Rolling").
 
     $\dot u = -r\omega$, $v = v_F + \omega(d\,T - u\,n)$ (so $v_T = v_{FT} + d\omega$),
     $\dot\omega = \dfrac{u a_{Fn} - d a_{FT} + r u\omega^2 + d F_T - u F_n + \tau}
     {u^2 + d^2 + \rho^2}$,
     $f_n = a_{Fn} - u\dot\omega + (r - d)\omega^2 - F_n$,
-    $f_t = a_{FT} + d\dot\omega - u\omega^2 - F_T$ (MODEL.md, "Rolling").
+    $f_t = a_{FT} + d\dot\omega - u\omega^2 - F_T$.
+
+    **Arguments**
+
+    - `system`: the `pushjax.PushSystem`.
+    - `state`: `(3,)` rolling state $(s, u, \omega)$ (cm, cm, rad/s).
+    - `v_F`, `a_F`: `(2,)` finger velocity (cm/s) and acceleration (cm/s²), world frame.
+    - `friction`: see `sliding_vector_field`.
+
+    **Returns** `(d state / dt, ContactForce)`: the `(3,)` time derivative and the
+    contact force per unit mass (cm/s²). The force is consistent with rolling while
+    $f_n \ge 0$ and $|f_t| \le \mu_c f_n$; this function does not check that.
     """
     s, u, omega = state
     v_T = jnp.dot(v_F, contact_frame(system, s)[2]) + system.d * omega
@@ -190,9 +280,22 @@ def rolling_vector_field(
 def mode_vector_field(
     system: PushSystem, mode, state: ContactState, v_F, a_F, *, friction=None
 ) -> tuple[Array, ContactForce]:
-    """The 4-state vector field and contact force of `mode` (a traced `Mode` integer).
+    r"""The 4-state vector field and contact force of `mode` (a traced `Mode` integer).
 
-    `friction`: see `sliding_vector_field`.
+    In rolling, $v_T$ is carried along with $\dot v_T = a_{FT} - \omega v_{Fn} + d\dot\omega$,
+    which keeps the no-slip identity, so every mode works on the same state (docs: Model,
+    "The simulated state in every mode").
+
+    **Arguments**
+
+    - `system`: the `pushjax.PushSystem` (its `contact_mu` sets $\mu_c$ for sliding).
+    - `mode`: a `pushjax.Mode` value (may be traced).
+    - `state`: `(4,)` reduced state $(s, u, \omega, v_T)$ (cm, cm, rad/s, cm/s).
+    - `v_F`, `a_F`: `(2,)` finger velocity (cm/s) and acceleration (cm/s²), world frame.
+    - `friction`: see `sliding_vector_field`.
+
+    **Returns** `(d state / dt, ContactForce)`: the `(4,)` time derivative and the
+    contact force per unit mass (cm/s²).
     """
     mu_c = system.contact_mu
     # mu_c may be inf (rolling only); the sliding branch is then unused, but an inf
@@ -215,7 +318,20 @@ def mode_vector_field(
 
 
 def slip_velocity(system: PushSystem, state: ContactState, v_F) -> Array:
-    """Slip of the object's contact point over the finger's, along `T`: `v_T - d ω - v_FT`."""
+    r"""Slip velocity of the object's contact point over the finger's, along $T$.
+
+    $v_{\text{slip}} = v_T - d\,\omega - v_{FT} = \dot u + \dot s$ (docs: Model,
+    "Velocities and the contact constraint"); zero while rolling, its sign is the
+    sliding direction σ.
+
+    **Arguments**
+
+    - `system`: the `pushjax.PushSystem`.
+    - `state`: `(4,)` reduced state $(s, u, \omega, v_T)$ (cm, cm, rad/s, cm/s).
+    - `v_F`: `(2,)` finger velocity, cm/s, world frame.
+
+    **Returns** the slip velocity, cm/s (a scalar).
+    """
     s, _, omega, v_T = state
     return v_T - system.d * omega - jnp.dot(v_F, contact_frame(system, s)[2])
 
@@ -229,8 +345,20 @@ def sliding_denominator(system: PushSystem, mode, u) -> Array:
     return system.rho**2 + u * (u + sigma * mu_c * system.d)
 
 
-def select_mode(system: PushSystem, state: ContactState, v_F, a_F, slip_tol=1e-9) -> Array:
-    """Choose the contact mode at a state (the paper's Section 5).
+def select_mode(
+    system: PushSystem, state: ContactState, v_F, a_F, slip_tol=SLIP_TOLERANCE
+) -> Array:
+    """Choose the contact mode at a state (the paper's Section 5; docs: Model, "Choosing
+    the mode, and events").
+
+    **Arguments**
+
+    - `system`: the `pushjax.PushSystem` (its `contact_mu` is $\\mu_c$).
+    - `state`: `(4,)` reduced state $(s, u, \\omega, v_T)$ (cm, cm, rad/s, cm/s).
+    - `v_F`, `a_F`: `(2,)` finger velocity (cm/s) and acceleration (cm/s²), world frame.
+    - `slip_tol`: relative slip below which the contact counts as not slipping.
+
+    **Returns** the `pushjax.Mode` as an `int32` scalar, chosen by:
 
     - `contact_mu == 0`: frictionless.
     - Nonzero slip (`|slip| > slip_tol · (|v_F| + 1)`): sliding with that slip's sign.
@@ -253,11 +381,20 @@ def select_mode(system: PushSystem, state: ContactState, v_F, a_F, slip_tol=1e-9
 
 
 def world_pose(system: PushSystem, state: ContactState, p_F) -> Array:
-    r"""Object pose `(x, y, theta)` in the world.
+    r"""Object pose `(x, y, theta)` in the world (docs: Model, "Pose").
 
     `(x, y)` is the centroid, $p_c = p_F + (r + d)\,n + u\,T$, and
     $\theta = \varphi - \angle n_b$ is the rotation taking the vertices as given (about
     their centroid) to the world: a vertex $V$ is at $p_c + R(\theta)(V - \bar V)$.
+
+    **Arguments**
+
+    - `system`: the `pushjax.PushSystem`.
+    - `state`: the reduced state; only its first two entries $(s, u)$ (cm) are used,
+      so the rolling 3-state works too.
+    - `p_F`: `(2,)` finger centre, cm, world frame.
+
+    **Returns** `(3,)` pose: centroid `x`, `y` (cm) and orientation `theta` (rad).
     """
     s, u = state[0], state[1]
     phi, n, tangent = contact_frame(system, s)

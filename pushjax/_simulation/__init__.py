@@ -1,7 +1,14 @@
-"""Simulation (layer 2): one push by diffrax, with events and mode switches; batching."""
+"""Simulation (layer 2): one push by diffrax, with events and mode switches; batching.
+
+Modules by concept: `_trajectory` (what a push returns), `_events` (the conditions
+that end or switch a mode, and their root finder), `_solve` (the one fixed-mode plant
+solve, shared with the observers and estimators), `_simulate` (the segment loop),
+`_batch` (stacking trials) and `_hold` (sample-and-hold of a measured signal).
+"""
 
 from ._batch import stack as stack
-from ._simulate import TRAJECTORY_COLUMNS as TRAJECTORY_COLUMNS
-from ._simulate import Outcome as Outcome
-from ._simulate import Trajectory as Trajectory
+from ._hold import held_sample as held_sample
 from ._simulate import simulate as simulate
+from ._trajectory import TRAJECTORY_COLUMNS as TRAJECTORY_COLUMNS
+from ._trajectory import Outcome as Outcome
+from ._trajectory import Trajectory as Trajectory

@@ -5,6 +5,8 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
+from .._errors import InputError
+
 __all__ = ["stack"]
 
 
@@ -14,17 +16,21 @@ def stack(trees):
     For example `pushjax.stack([push_a, push_b])` is a batch of two pushes to pass
     to `jax.vmap(pushjax.simulate, in_axes=(None, 0, None, None))`. Pushes must have
     the same number of segments, polygons the same number of vertices.
+
+    `trees` is a non-empty sequence; returns one pytree whose leaves have a new leading
+    axis of length `len(trees)`. Raises `pushjax.InputError` for an empty sequence or
+    pytrees whose structures or leaf shapes differ.
     """
     trees = list(trees)
     if not trees:
-        raise ValueError("stack: needs at least one pytree")
+        raise InputError("stack: needs at least one pytree")
     structure = jax.tree.structure(trees[0])
     for k, tree in enumerate(trees[1:], start=1):
         if jax.tree.structure(tree) != structure:
-            raise ValueError(f"stack: item {k} has a different structure from item 0")
+            raise InputError(f"stack: item {k} has a different structure from item 0")
         for a, b in zip(jax.tree.leaves(trees[0]), jax.tree.leaves(tree), strict=True):
             if jnp.shape(a) != jnp.shape(b):
-                raise ValueError(
+                raise InputError(
                     f"stack: item {k} has a leaf of shape {jnp.shape(b)} where item 0 has "
                     f"{jnp.shape(a)} (e.g. a different number of segments or vertices)"
                 )
