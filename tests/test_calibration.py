@@ -11,12 +11,19 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 import pytest
+from scipy import stats
 
 import pushjax
-from pushjax._calibration._calibrate import _Problem
+from pushjax._calibration._calibrate import _minimise, _Problem, _Settings
+from pushjax._estimators._least_squares import MAX_DAMPING
 from tests import calibration_cases as cases
 
 SEEDS = range(4)
+#: Seeds for the spread of the z-scores. With 16 the χ² bounds on their sample standard
+#: deviation (`test_standard_errors_match_the_scatter_over_seeds`) are 0.46 and 1.63.
+SCATTER_SEEDS = 16
+#: Probability that a correct estimator fails that bound by chance, per parameter.
+FALSE_ALARM = 1e-3
 
 
 def _calibrate(recordings, **kwargs):
@@ -28,6 +35,9 @@ def test_noise_free_recordings_give_the_true_sensor_exactly():
     """The estimator is consistent: with no noise it lands on the truth (from the grid)."""
     result = _calibrate(list(cases.clean_recordings()), initial_contacts=None)
     assert result.converged
+    # A parameter is off by about its standard error times misfit / noise. At 150 dyn of
+    # noise those are ≤ 34 dyn, 1.3e-3 rad and 2.3e-3 cm (noisy_results); a loss below
+    # 1e-6 dyn² is an RMS misfit below 1e-3 dyn, hence 2e-4 dyn, 9e-9 rad, 2e-8 cm.
     np.testing.assert_allclose(result.sensor.offset, cases.TRUE_OFFSET, atol=1e-3)
     assert float(result.sensor.rotation) == pytest.approx(cases.TRUE_ROTATION, abs=1e-8)
     np.testing.assert_allclose(result.contacts, cases.true_contacts(), atol=1e-7)
@@ -65,18 +75,49 @@ def test_recovers_offsets_within_the_noise_bound(noisy_results):
         assert result.stderr["rotation"] < 0.1 * cases.TRUE_ROTATION
 
 
-def test_standard_errors_match_the_scatter_over_seeds(noisy_results):
-    """The mean of the z-scores over seeds is within 6/√S of 0 (no bias)."""
+@pytest.fixture(scope="module")
+def scatter_results(noisy_results):
+    """`noisy_results` and `SCATTER_SEEDS - len(SEEDS)` more seeds, these started at
+    the truth: the spread of the estimates is a property of the optimum, not of the
+    path, and from the truth it takes about three simulations instead of eight."""
+    more = [
+        _calibrate(
+            cases.noisy_recordings(seed),
+            initial=cases.true_sensor(),
+            initial_contacts=cases.true_contacts(),
+        )
+        for seed in range(len(SEEDS), SCATTER_SEEDS)
+    ]
+    assert all(r.converged for r in more)
+    return [*noisy_results, *more]
+
+
+def test_standard_errors_match_the_scatter_over_seeds(scatter_results):
+    """z = (estimate − truth) / reported standard error is N(0, 1) over seeds.
+
+    Per parameter (b_x, b_y, δ) over S seeds: the mean within 6/√S of 0 (no bias, six
+    standard errors), and the sample standard deviation s within the two-sided
+    `FALSE_ALARM` quantiles of its distribution, (S − 1) s² ~ χ²(S − 1): reported
+    errors a factor of 2 too small or too large fail.
+    """
     z = np.array(
         [
             [
                 *(np.asarray(r.sensor.offset) - cases.TRUE_OFFSET) / r.stderr["offset"],
                 (float(r.sensor.rotation) - cases.TRUE_ROTATION) / r.stderr["rotation"],
             ]
-            for r in noisy_results
+            for r in scatter_results
         ]
     )
-    assert np.all(np.abs(z.mean(axis=0)) < 6 / math.sqrt(len(SEEDS))), z
+    count = len(scatter_results)
+    assert count == SCATTER_SEEDS
+    assert np.all(np.abs(z.mean(axis=0)) < 6 / math.sqrt(count)), z
+    dof = count - 1
+    lo, hi = (
+        math.sqrt(stats.chi2.ppf(q, dof) / dof) for q in (FALSE_ALARM / 2, 1 - FALSE_ALARM / 2)
+    )
+    spread = z.std(axis=0, ddof=1)
+    assert np.all((lo < spread) & (spread < hi)), (spread, lo, hi)
 
 
 def test_calibration_gradients_match_finite_differences():
@@ -101,8 +142,10 @@ def test_calibration_gradients_match_finite_differences():
         plus = problem.loss(problem.evaluate(theta + eps * v, 1, 1e-10, 1e-10, jacobian=False)[0])
         minus = problem.loss(problem.evaluate(theta - eps * v, 1, 1e-10, 1e-10, jacobian=False)[0])
         fd = (plus - minus) / (2 * eps)
+        # The simulation's error (rtol = 1e-10) over the step (1e-5) is ~1e-5 relative
+        # in the difference quotient; its truncation error, ~eps², is far below.
         assert grad @ v == pytest.approx(fd, rel=1e-5, abs=1e-9 * np.abs(grad).sum())
-    # The Gauss-Newton curvature is JᵀJ: symmetric positive definite here.
+    # The Gauss-Newton curvature is JᵀJ: symmetric (to round-off) positive definite.
     np.testing.assert_allclose(curvature, curvature.T, rtol=1e-12)
     assert np.linalg.eigvalsh(curvature).min() > 0
 
@@ -126,7 +169,56 @@ def test_levenberg_marquardt_solves_linear_least_squares():
         )
         x = optax.apply_updates(x, updates)
     best = np.asarray(state.best_params)
+    # Normal equations: round-off ~ κ(A)² ε ≈ 1e-9 relative (κ(A) ~ 2e3 here).
     np.testing.assert_allclose(best, np.linalg.lstsq(a, y, rcond=None)[0], rtol=1e-8, atol=1e-10)
+
+
+class _LinearProblem:
+    """A stand-in for `_Problem` in `_minimise`: r = A θ − y, with the gradient given
+    the wrong sign if `uphill` (so that every step raises the loss)."""
+
+    def __init__(self, uphill=False):
+        rng = np.random.default_rng(3)
+        self.a = rng.standard_normal((30, 4))
+        self.y = rng.standard_normal(30)
+        self.sign = -1.0 if uphill else 1.0
+
+    def evaluate(self, theta, batch_size, rtol, atol, jacobian=True):
+        r = self.a @ theta - self.y
+        return [r], self.sign * self.a.T @ r, self.a.T @ self.a, ["completed"]
+
+    def loss(self, residuals):
+        return 0.5 * float(sum(r @ r for r in residuals))
+
+
+def test_minimise_reaches_the_linear_minimum():
+    """`calibrate`'s optimisation step on its own: lstsq's minimum, and it says so."""
+    problem = _LinearProblem()
+    settings = _Settings(None, 1e-10, 1e-10)
+    found = _minimise(problem, np.zeros(4), pushjax.levenberg_marquardt(), 40, 1e-10, settings)
+    assert found.converged and found.iterations < 10
+    # The stop (a step lowering the loss L by < 1e-10 relative) leaves an excess loss of
+    # about that order: |θ − θ*| ≲ √(2 · 1e-10 · L / λ_min(AᵀA)).
+    expected = np.linalg.lstsq(problem.a, problem.y)[0]
+    curvature = np.linalg.eigvalsh(problem.a.T @ problem.a)[0]
+    bound = math.sqrt(2e-10 * found.value / curvature)
+    np.testing.assert_allclose(found.theta, expected, rtol=0, atol=bound)
+    np.testing.assert_allclose(found.initial_residuals[0], -problem.y)
+
+
+def test_minimise_stops_when_the_damping_is_at_its_cap():
+    """No step lowers the loss: the damping grows ×4 per rejection up to its cap, and
+    `_minimise` stops there at the start, converged, before the iteration limit."""
+    settings = _Settings(None, 1e-10, 1e-10)
+    lm = pushjax.levenberg_marquardt(initial_damping=1e-3)
+    found = _minimise(_LinearProblem(uphill=True), np.zeros(4), lm, 100, 1e-10, settings)
+    assert found.converged
+    np.testing.assert_array_equal(found.theta, np.zeros(4))
+    # 1e-3 · 4^k reaches MAX_DAMPING = 1e8 at k = ⌈log₄ 1e11⌉ = 19 rejections, and the
+    # step at the cap is evaluated (and rejected) before the stop.
+    rejections = math.ceil(math.log(MAX_DAMPING / 1e-3, 4))
+    assert found.iterations == rejections + 1
+    assert found.evaluations == found.iterations + 1
 
 
 def test_finger_that_never_touches_is_rejected_before_simulating():

@@ -31,6 +31,7 @@ def test_reading_matches_the_bridge_formula():
     # Components of f along the gauge axes e1 = (cos δ, sin δ), e2 = (-sin δ, cos δ).
     e1, e2 = np.array([math.cos(d), math.sin(d)]), np.array([-math.sin(d), math.cos(d)])
     expected = np.stack([k[0] * f @ e1 + b[0], k[1] * f @ e2 + b[1]], axis=1)
+    # Round-off: |f| ~ 2e4 dyn times a few ε is ~1e-11 dyn (atol for readings near 0).
     np.testing.assert_allclose(_reading(sensor, jnp.asarray(f)), expected, rtol=1e-13, atol=1e-9)
     np.testing.assert_allclose(_force(sensor, _reading(sensor, jnp.asarray(f))), f, atol=1e-9)
 
@@ -41,7 +42,7 @@ def test_finger_force_is_the_reaction_in_the_contact_frame():
     phi = s / float(system.finger_radius)
     n = np.array([math.cos(phi), math.sin(phi)])
     t = np.array([-n[1], n[0]])
-    np.testing.assert_allclose(
+    np.testing.assert_allclose(  # one rotation: a few ε
         pushjax.finger_force(system, s, f_n, f_t), -(f_n * n + f_t * t), rtol=1e-14
     )
 
@@ -55,6 +56,7 @@ def test_contact_angle_undoes_offset_rotation_and_gain():
     f = -magnitude[:, None] * np.stack([np.cos(phi), np.sin(phi)], axis=1)
     reference = phi + rng.uniform(-3.0, 3.0, 200)  # within π of the truth
     got = _angle(sensor, _reading(sensor, jnp.asarray(f)), jnp.asarray(reference))
+    # Round-off of the inverse and atan2, relative ε on angles up to |φ| = 10 rad.
     np.testing.assert_allclose(got, phi, atol=1e-12)
 
 
@@ -65,7 +67,8 @@ def test_uncorrected_offset_biases_the_angle_by_its_normal_component():
     biased = pushjax.ForceSensor([400.0, 0.0])
     raw = pushjax.sensor_reading(biased, f)
     error = float(pushjax.contact_angle(pushjax.ForceSensor(), raw, phi)) - phi
-    # The read direction is that of -(f + b) = (-b_x, |f|): turned ccw by atan(b_x/|f|).
+    # The read direction is that of -(f + b) = (-b_x, |f|): turned ccw by atan(b_x/|f|),
+    # exactly (the tolerance is round-off).
     assert error == pytest.approx(math.atan2(400.0, magnitude), rel=1e-12)
 
 
@@ -112,7 +115,7 @@ def test_sensor_round_trip_angle_equals_s_over_r():
     s = _simulated_states(system, push, x0)[:, 0]
     r = float(system.finger_radius)
     phi = _angle(pushjax.ForceSensor(), jnp.asarray(clean.raw), jnp.asarray(s / r))
-    np.testing.assert_allclose(phi, s / r, atol=1e-12)
+    np.testing.assert_allclose(phi, s / r, atol=1e-12)  # round-off, as above
     assert np.ptp(s / r) > 0.1  # the contact really moves on the finger
 
 
@@ -170,7 +173,7 @@ def test_sensor_round_trip_through_the_observer():
     s_exact, u_exact = states[:, 0], states[:, 1]
     reference = jnp.full(clean.num_samples, float(x0[0]) / r)
     s_sensor = r * np.asarray(_angle(pushjax.ForceSensor(), jnp.asarray(clean.raw), reference))
-    np.testing.assert_allclose(s_sensor, s_exact, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(s_sensor, s_exact, rtol=0, atol=1e-12)  # round-off, ~1e-15
     push = pushjax.canonical_push(push, clean.t)
     observer = pushjax.GHOObserver(system, push, lam=10.0, inverse="damped")
     ts = jnp.asarray(clean.t)
@@ -201,6 +204,8 @@ def test_sensor_round_trip_through_the_observer():
     exact, from_sensor = np.asarray(estimates[0]), np.asarray(estimates[1])
     scale = np.abs(exact).max(axis=0)
     diff = np.abs(from_sensor - exact).max(axis=0)
+    # A ~1e-15 cm input difference, amplified by the gain (λ⁴ = 1e4 on the last state
+    # row) and the inverse of ∂Φ/∂x, stays orders of magnitude below 1e-10 relative.
     assert np.all(diff <= 1e-10 * scale), (diff, scale)
     # The observer really corrects the initial error (the comparison is not vacuous).
     assert abs(exact[-1, 1] - u_exact[-1]) < 0.1 * abs(exact[0, 1] - u_exact[0])

@@ -52,6 +52,8 @@ POINTS = [
 @pytest.mark.parametrize("z", POINTS)
 def test_jet_matches_nested_autodiff(z):
     got, ref = _both(jnp.array(z))
+    # The near-field closed form in c = Jv/ω loses digits by cancellation, more for each
+    # derivative: up to 1.5e-13 (Jacobian) and 5e-12 (Hessian) relative at these points.
     for g, r, tol in zip(got, ref, (1e-13, 1e-11, 1e-9), strict=True):
         g, r = np.asarray(g), np.asarray(r)
         assert np.all(np.isfinite(g))
@@ -70,13 +72,17 @@ def test_hessian_is_symmetric():
     # fully symmetric (in body coordinates; the contact-frame map is linear).
     got, _ = _both(jnp.array([0.3, 4.0, 0.02]))  # far field
     h = np.asarray(got[2])
+    # The far field's hand-differentiated quadrature sums nodes in one order per index
+    # pair: symmetric to round-off, well inside the 1e-9 the Hessian is checked to.
     np.testing.assert_allclose(h, np.transpose(h, (0, 2, 1)), atol=1e-9)
 
 
-def test_jet_as_friction_argument_reproduces_the_field():
-    # At its centre, the quadratic model gives the plant's own vector field, and its
-    # first and second derivatives there.
-    x = jnp.array([math.pi / 2, 0.4, 0.3, -0.2])
+@pytest.mark.parametrize("x", [(math.pi / 2, 0.4, 0.3, -0.2), (math.pi / 2 + 0.3, -1.1, 1e-3, 0.8)])
+def test_jet_as_friction_argument_reproduces_the_field(x):
+    """At its centre, the quadratic model gives the plant's own vector field, and its
+    first and second derivatives there (the exact field's by nested `jax.jacfwd`
+    through `support_friction`), in the near field and the far field."""
+    x = jnp.array(x)
     v_F, a_F = jnp.array([0.0, 5.0]), jnp.array([0.0, 10.0])
     fin = pushjax.finger_in_contact_frame(SYSTEM, x[0], v_F, a_F)
     jet = pushjax.friction_jet(SYSTEM, x[3], fin.v_Fn - x[1] * x[2], x[2])
@@ -87,7 +93,34 @@ def test_jet_as_friction_argument_reproduces_the_field():
     def model(y):
         return pushjax.frictionless_vector_field(SYSTEM, y, v_F, a_F, friction=jet)[0]
 
-    f = jax.jit(lambda y: (exact(y), model(y), jax.jacfwd(exact)(y), jax.jacfwd(model)(y)))
-    e, m, je, jm = f(x)
-    np.testing.assert_allclose(m, e, rtol=1e-13, atol=1e-12)
-    np.testing.assert_allclose(jm, je, rtol=1e-11, atol=1e-10)
+    def first_order(y):  # the jet without its Hessian: the check must see it
+        linear = jet._replace(hessian=jnp.zeros_like(jet.hessian))
+        return pushjax.frictionless_vector_field(SYSTEM, y, v_F, a_F, friction=linear)[0]
+
+    @jax.jit
+    def derivatives(y):
+        pairs = [(g(y), h(y)) for g, h in _up_to_second(exact, model)]
+        return pairs, jax.jacfwd(jax.jacfwd(first_order))(y)
+
+    pairs, hessian_without = derivatives(x)
+    # The same tolerances as the jet against nested autodiff (`test_jet_matches_nested_
+    # autodiff`): the field is the jet through smooth, O(1) maps of the state.
+    for (e, m), tol in zip(pairs, (1e-13, 1e-11, 1e-9), strict=True):
+        e, m = np.asarray(e), np.asarray(m)
+        assert np.all(np.isfinite(m))
+        np.testing.assert_allclose(m, e, rtol=tol, atol=tol * (1.0 + np.max(np.abs(e))))
+    # Friction's second derivatives are a visible part of the field's (else the check
+    # above would pass with any jet Hessian).
+    exact_hessian = np.asarray(pairs[2][0])
+    assert np.max(np.abs(np.asarray(hessian_without) - exact_hessian)) > 1e-3 * np.max(
+        np.abs(exact_hessian)
+    )
+
+
+def _up_to_second(exact, model):
+    """`(exact, model)` pairs of the functions, their Jacobians and their Hessians."""
+    return [
+        (exact, model),
+        (jax.jacfwd(exact), jax.jacfwd(model)),
+        (jax.jacfwd(jax.jacfwd(exact)), jax.jacfwd(jax.jacfwd(model))),
+    ]

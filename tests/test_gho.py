@@ -10,6 +10,8 @@
 
 import math
 
+import diffrax
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -32,7 +34,7 @@ def _system(contact, support_mu):
 
 
 def _sympy_map(contact, system, v_F, a_F):
-    """Φ and ∂Φ/∂x of MODEL.md's fields without support friction, by SymPy."""
+    """Φ and ∂Φ/∂x of docs/model.md's fields without support friction, by SymPy."""
     r, d, rho = (float(system.finger_radius), float(system.d), float(system.rho))
     s, u, w, vt = sp.symbols("s u w v_T")
     phi = s / r
@@ -71,8 +73,9 @@ def test_map_and_jacobian_match_sympy(contact, map_inputs):
         x = np.array([1.3 * math.pi / 2 + 0.3, 0.0, 0.0, 0.0])[: obs.order]
         x = x + rng.normal(scale=[0.2, 1.0, 0.5, 1.0][: obs.order])
         phi, jac = f(jnp.asarray(x))
-        np.testing.assert_allclose(phi, np.array(phi_ref(list(x)), float), rtol=1e-11, atol=1e-9)
-        np.testing.assert_allclose(jac, np.array(jac_ref(list(x)), float), rtol=1e-10, atol=1e-8)
+        # Round-off: the entries are O(1-10) here and agree to ~3e-14.
+        np.testing.assert_allclose(phi, np.array(phi_ref(list(x)), float), rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(jac, np.array(jac_ref(list(x)), float), rtol=1e-12, atol=1e-12)
 
 
 @pytest.mark.parametrize("contact", ["frictionless", "rolling"])
@@ -97,6 +100,8 @@ def test_jacobian_with_friction_matches_nested_autodiff(contact):
     got = jax.jit(lambda x: pushjax.observer_map_jacobian(obs, T_EVAL, x))(x)
     for g, r in zip(got, ref, strict=True):
         scale = 1.0 + np.max(np.abs(np.asarray(r)))
+        # ∂Φ/∂x carries the friction jet's Hessian, which matches nested autodiff to
+        # ~5e-12 relative in the near field (tests/test_friction_jet.py).
         np.testing.assert_allclose(g, r, rtol=1e-10, atol=1e-11 * scale)
 
 
@@ -133,7 +138,9 @@ def test_correction_solves_the_linear_system(corrections):
     jac, plain, damped = run(x, 0.01)
     rhs = np.asarray(obs["plain"].gain) * 0.01
     assert float(plain.sigma) > 0.05  # a healthy point: the damping is off
+    # The guarded inverse is exact to (μ_g/σ)² < 1e-13, plus the solve's round-off.
     np.testing.assert_allclose(np.asarray(jac) @ np.asarray(plain.delta), rhs, rtol=1e-10)
+    # σ > ε: the damped solve is the plain one (the same arithmetic, but for round-off).
     np.testing.assert_allclose(damped.delta, plain.delta, rtol=1e-12)
 
 
@@ -160,6 +167,7 @@ def test_sigma_min_2x2_matches_svd():
     f = jax.jit(_sigma_min_2x2)
     for _ in range(20):
         b = rng.normal(size=(2, 2))
+        # Round-off of the closed form (|det|/σ_max) against LAPACK's SVD.
         np.testing.assert_allclose(f(jnp.asarray(b)), np.linalg.svd(b)[1][-1], rtol=1e-12)
 
 
@@ -187,6 +195,7 @@ def test_sigma_min_2x2_gradient_matches_finite_differences():
             db = np.zeros((2, 2))
             db[i, j] = eps
             fd = (np.linalg.svd(b + db)[1][-1] - np.linalg.svd(b - db)[1][-1]) / (2 * eps)
+            # Central differences, h = 1e-6: round-off ε/h ~ 2e-10, truncation h² ~ 1e-12.
             assert g[i, j] == pytest.approx(fd, rel=1e-6, abs=1e-9)
 
 
@@ -196,6 +205,64 @@ def test_zero_lambda_gives_zero_correction():
         jnp.array([2.0, 0.3, 0.2])
     )
     assert np.all(np.asarray(corr.delta) == 0.0)
+
+
+def test_gho_step_traces_once_for_any_measurement(monkeypatch):
+    """Un-jitted `gho_step` calls with new measurements reuse one compiled solve.
+
+    The measurement reaches the vector field as diffrax `args`, not through a closure
+    (which would make a new static term, and a recompile, per sample). Counted with
+    `eqx.debug.assert_max_traces` on the observer's field: it runs only while diffrax
+    traces, so its count must not grow after the first step.
+    """
+    from pushjax._estimators import _gho
+
+    field = eqx.debug.assert_max_traces(_gho.gho_vector_field, max_traces=None)
+    monkeypatch.setattr(_gho, "gho_vector_field", field)
+    obs = pushjax.GHOObserver(_system("frictionless", 0.3), PUSH, 5.0)
+    state = pushjax.gho_init(obs, jnp.array([1.3 * math.pi / 2, 0.5, 0.0, 0.0]))
+    # A max_steps no other test uses: the first step must compile here, not hit a cache.
+    steps = [pushjax.gho_step(obs, state, 2.05, 5e-4, max_steps=4093)]
+    traced = eqx.debug.get_num_traces(field)
+    assert traced > 0
+    for s_measured in (2.06, jnp.asarray(2.07), 2.08):
+        steps.append(pushjax.gho_step(obs, steps[-1], s_measured, 5e-4, max_steps=4093))
+    assert eqx.debug.get_num_traces(field) == traced
+    # The measurement does reach the field: a different sample, a different estimate.
+    other = pushjax.gho_step(obs, state, 2.5, 5e-4, max_steps=4093)
+    assert not np.allclose(other.estimate, steps[0].estimate)
+    assert eqx.debug.get_num_traces(field) == traced
+    assert all(int(step.status) & int(pushjax.GHOStatus.FAILED) == 0 for step in steps)
+
+
+def test_gho_step_lands_on_the_acceleration_jump():
+    """Across a jump of a_F, gho_step's clipped adaptive solve equals two solves that
+    stop and restart at the jump exactly (no Runge–Kutta stage straddles it)."""
+    obs = pushjax.GHOObserver(_system("frictionless", 0.3), PUSH, 5.0)
+    jump = float(PUSH.durations[0])  # 0.5 s: a_F goes from (1, 10) to 0
+    x0 = jnp.array([1.3 * math.pi / 2 + 0.2, 0.5, 0.3, 0.1])
+    state = pushjax.gho_init(obs, x0, time=jump - 0.01)
+    step = jax.jit(lambda st: pushjax.gho_step(obs, st, 2.2, 0.02, rtol=1e-12, atol=1e-12))
+    got = step(state).estimate
+
+    def field(t, y, args):
+        return pushjax.gho_vector_field(obs, t, y, 2.2)[0]
+
+    def solve(t0, t1, y0):
+        return diffrax.diffeqsolve(
+            diffrax.ODETerm(field),
+            diffrax.Dopri8(),
+            t0,
+            t1,
+            None,
+            y0,
+            stepsize_controller=diffrax.PIDController(rtol=1e-13, atol=1e-13),
+            max_steps=10_000,
+        ).ys[-1]
+
+    reference = jax.jit(lambda y: solve(jump, jump + 0.01, solve(jump - 0.01, jump, y)))(x0)
+    # Both solves at ~1e-12 local tolerance over 0.02 s; states are O(1).
+    np.testing.assert_allclose(got, reference, rtol=1e-9, atol=1e-10)
 
 
 def test_observer_validation():

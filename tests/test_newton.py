@@ -20,14 +20,13 @@ import numpy as np
 import pytest
 
 import pushjax
-from pushjax import PAPER_HEPTAGON
+from pushjax import PAPER_HEPTAGON, Trial, TrialConfig, TrialOutcome
 from pushjax._estimators._newton import (
     NewtonEstimator,
     NewtonStatus,
     initial_pose,
     window_residual,
 )
-from pushjax._experiments._experiments import Trial, TrialConfig, TrialOutcome
 from pushjax._experiments._newton_trial import _trial
 
 # North at 5 cm/s with 10 cm/s² for 0.5 s (the trials stop there; the Jacobian test's
@@ -104,6 +103,8 @@ def test_converges_on_noise_free_data(contact):
         label = f"{contact} u0={pairs[k][0]} û0={pairs[k][1]} pose={use_pose[k]}"
         assert result.outcome[k] == TrialOutcome.CONVERGED, label
         assert details.status[k] == NewtonStatus.OK, label
+        # Noise-free: the estimator's and the plant's solves (rtol = atol = 1e-8) agree
+        # to ~1e-8 cm in s, which the window's conditioning in u magnifies (as below).
         assert result.final_error[k] < 1e-5, label
         # The first fit lands at the end of the first window (0.1 s); with the initial
         # pose it is already converged there.
@@ -154,6 +155,8 @@ def test_window_jacobian_matches_finite_differences():
     fd = jnp.stack(fd, axis=1)
     scale = jnp.max(jnp.abs(jac), axis=0)
     assert jnp.all(scale > 0)
+    # The solve's error (1e-12) over the step h = 1e-5 is ~1e-7 in the difference
+    # quotient, and the truncation error ~h² is smaller still.
     np.testing.assert_allclose(jac / scale, fd / scale, atol=1e-6)
 
 
@@ -176,7 +179,7 @@ def test_initial_pose_noise_matches_linearised_covariance():
         return initial_pose(est, s, starts=4)
 
     poses = jax.jit(lambda n, sd: jax.lax.map(solve, s_true + sd[:, None] * n))(noise, sigma)
-    assert abs(float(poses.u[0]) - u0) < 1e-6
+    assert abs(float(poses.u[0]) - u0) < 1e-6  # the noise-free lane: solve accuracy
     assert np.all(np.asarray(poses.status[1:]) == NewtonStatus.OK)
     z = np.asarray((poses.u[1:] - u0) / poses.u_std[1:])
     assert abs(z.mean()) < 6 / math.sqrt(seeds)
@@ -237,6 +240,7 @@ def test_window_fit_recovers_the_simulated_state(solver):
     )
     err = np.abs(np.asarray(new.estimate) - states[j + w])
     assert int(new.status) == NewtonStatus.OK
+    # Noise-free samples: the RMS misfit (cm) left is that of the flat v_T direction.
     assert float(new.cost) < 3e-6, (solver, float(new.cost))
     assert np.all(err < [1e-5, 1e-3, 1e-3, 1e-2]), (solver, err)
 

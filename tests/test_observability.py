@@ -6,7 +6,8 @@ References used here, each independent of the code under test:
 - the paper's closed-form differentials (proof of Theorem 3, Section 4);
 - pushjax's simulator fields (`pushjax._model._dynamics`) and its contact frame for the
   observability fields and the erratum;
-- closed forms of det ∂Φ/∂x (derived with sympy, see the README, "Observability").
+- det ∂Φ/∂x derived by sympy in the test from the model's equations (and the README's
+  closed form checked against it symbolically).
 """
 
 import functools
@@ -16,6 +17,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+import sympy as sp
 
 import pushjax
 from pushjax import PAPER_HEPTAGON
@@ -95,6 +97,7 @@ def test_lie_derivative_tree_equals_lie_sequence():
 
     values, refs = both(x)
     assert values.shape == (len(words), 2)
+    # The same derivatives by different jvp nestings: round-off of O(1-10) values.
     np.testing.assert_allclose(values, refs, rtol=1e-13, atol=1e-13)
 
 
@@ -166,6 +169,7 @@ def test_unobservable_linear_system_has_the_right_deficit():
     assert _kalman_rank(A, C) == 2
     assert int(rep.rank) == 2
     assert int(rep.dimension) == 5
+    # The unobservable block's rows are exact zeros; what is left is SVD round-off.
     assert float(rep.normalised_singular_values[2]) < 1e-13
 
 
@@ -216,6 +220,7 @@ def test_fields_match_the_simulator(kind, mu):
         return x_dot[:4], pushjax.sliding_vector_field(system, x[:4], v_F, a_F, sigma_mu)[0]
 
     x_dot, ref = both(states, a)
+    # Two formulations of one field (|x_dot| up to ~1e2): round-off.
     np.testing.assert_allclose(x_dot, ref, rtol=1e-12, atol=1e-12)
 
 
@@ -274,6 +279,7 @@ def test_paper_closed_form_differentials(drift):
     value, grad, grad3, value4 = (np.asarray(a) for a in evaluate(states))
     u = np.asarray(states[:, 1])
     D = u**2 + rho**2
+    # Closed forms against autodiff: round-off (one more derivative, one more digit).
     np.testing.assert_allclose(value, -r * u / D, rtol=1e-13)
     np.testing.assert_allclose(grad[:, 1], r * (u**2 - rho**2) / D**2, rtol=1e-12)
     np.testing.assert_allclose(np.delete(grad, 1, axis=1), 0.0, atol=1e-15)
@@ -294,6 +300,7 @@ def test_not_linearisable_word_vanishes_only_at_zero_and_plus_minus_rho():
     sign_changes = u[np.flatnonzero(np.diff(np.sign(values)) != 0)]
     np.testing.assert_allclose(sign_changes, [-rho, 0.0, rho], atol=u[1] - u[0])
     at = np.array([[0.0, z, 0.8, 2.0, 0.0, 0.0] for z in (-rho, 0.0, rho)])
+    # u² - ρ² at u = ±ρ is round-off of ρ² (~1e-15 for ρ² ~ 5 cm²).
     np.testing.assert_allclose(word(jnp.asarray(at)), 0.0, atol=1e-15)
 
 
@@ -328,10 +335,13 @@ def test_theorem3_rank_with_support_friction():
         u = np.asarray(states[:, 1])
         D = u**2 + rho**2
         i = labels.index("L_g_a_FN L_f s")
+        # These rows are friction-free, but their derivatives run through the localised
+        # friction polynomial, whose terms cancel here: round-off of its size.
         np.testing.assert_allclose(values[:, i], -r * u / D, rtol=1e-12)
         np.testing.assert_allclose(matrix[:, i, 1], r * (u**2 - rho**2) / D**2, rtol=1e-10)
         i = labels.index("L_f L_g_a_FN L_f s")
         np.testing.assert_allclose(matrix[:, i, 3], r * (u**2 - rho**2) / D**2, rtol=1e-10)
+    # Rank 6 with margin: the rank threshold is `default_rtol` ~ 1e-12 (1e3 max(R, n) ε).
     assert min(worst) > 1e-6, worst
 
 
@@ -351,8 +361,30 @@ def test_rolling_and_sliding_have_full_rank(kind):
 # -- the GHO map -----------------------------------------------------------------------------------
 
 
+def _sympy_gho_det_frictionless(printed):
+    """det ∂Φ/∂(s, u, ω, v_T) of the μ = 0 6-state system, derived here by sympy.
+
+    The drift is typed from the model (docs/model.md "Frictionless contact" and
+    "Observability", a_F = 0, N = -n so v_Fn = -v_FN), sharing nothing with pushjax:
+    Φ = (s, L_f s, L_f² s, L_f³ s) by repeated Lie derivatives, then the determinant of
+    its Jacobian in the first four states. Returns the symbols and the determinant.
+    """
+    r, d, rho = sp.symbols("r d rho", positive=True)
+    s, u, w, vT, vFT, vFN = x = sp.symbols("s u omega v_T v_FT v_FN", real=True)
+    K0 = -2 * w * (vT - vFT) + (r + d) * w**2
+    finger = [0, 0] if printed else [w * vFN, -w * vFT]  # the erratum: the frame turns
+    f = sp.Matrix(
+        [r * w, vT - vFT - (r + d) * w, u * K0 / (u**2 + rho**2), w * (u * w + vFN), *finger]
+    )
+    phi = [s]
+    for _ in range(3):
+        phi.append(sp.expand((sp.Matrix([phi[-1]]).jacobian(x) * f)[0]))
+    det = sp.Matrix(phi).jacobian([s, u, w, vT]).det(method="berkowitz")
+    return (r, d, rho, *x), det
+
+
 def _gho_det_frictionless(r, d, rho, x, printed=False):
-    """det ∂Φ/∂(s, u, ω, v_T), μ = 0, from sympy (the README, "Observability")."""
+    """The closed form of det ∂Φ/∂(s, u, ω, v_T), μ = 0 (the README, "Observability")."""
     _, u, w, vT, vFT, vFN = x
     c, z = r + d, vT - vFT
     q = (
@@ -370,14 +402,25 @@ def _gho_det_frictionless(r, d, rho, x, printed=False):
 
 @pytest.mark.parametrize("drift", ["corrected", "printed"])
 def test_gho_jacobian_determinant_closed_form(drift):
+    """pushjax's det ∂Φ/∂x equals the sympy derivation, and so does the closed form."""
+    printed = drift == "printed"
+    symbols, det = _sympy_gho_det_frictionless(printed)
+    # The closed form is the sympy determinant exactly (a rational identity).
+    closed = _gho_det_frictionless(*symbols[:3], symbols[3:], printed)
+    assert sp.cancel(sp.together(det - closed)) == 0
     system = _system()
     model = pushjax.frictionless_contact_system(system, drift=drift)
     r, d, rho = (float(a) for a in (system.finger_radius, system.d, system.rho))
     jac = jax.jit(jax.vmap(lambda m, x: pushjax.gho_jacobian(m, x), in_axes=(None, 0)))
     states = _random_states(system, 8, seed=21)
-    dets = np.linalg.det(np.asarray(jac(model, states)))
-    ref = [_gho_det_frictionless(r, d, rho, np.asarray(x), drift == "printed") for x in states]
-    np.testing.assert_allclose(dets, ref, rtol=1e-9)
+    jacobians = np.asarray(jac(model, states))
+    dets = np.linalg.det(jacobians)
+    reference = sp.lambdify(symbols, det, "numpy")
+    ref = np.array([reference(r, d, rho, *np.asarray(x)) for x in states])
+    # Round-off: an LU determinant of an n×n matrix is good to ~n κ ε relative (κ its
+    # condition number, < 1e3 here), with a factor 10 of slack.
+    bound = 10 * 4 * np.linalg.cond(jacobians) * np.finfo(float).eps
+    assert np.all(np.abs(dets - ref) <= bound * np.abs(ref)), (dets, ref)
     # Singular at ω = 0 (Φ's rows 2-4 all lie along dω there).
     x = states[0].at[2].set(0.0)
     cond = jax.jit(pushjax.gho_conditioning)(model, x)
@@ -393,6 +436,7 @@ def test_rolling_gho_determinant_closed_form():
     u, w = np.asarray(states[:, 1]), np.asarray(states[:, 2])
     D = u**2 + d**2 + rho**2
     ref = -(r**3) * w**2 * (d**2 + rho**2 - u**2) / D**2
+    # An LU determinant of a 3×3: round-off times its condition number.
     np.testing.assert_allclose(np.linalg.det(np.asarray(jac)), ref, rtol=1e-11)
 
 
@@ -418,6 +462,7 @@ def test_taylor_polynomial_derivatives_at_the_centre():
     out, third = derivatives(z0)
     for k, (exact, poly) in enumerate(out):
         assert np.all(np.isfinite(poly))
+        # Round-off, allowed one more digit per derivative order k.
         np.testing.assert_allclose(poly, exact, rtol=1e-12, atol=1e-12 * 10**k)
     np.testing.assert_allclose(third, 0.0, atol=1e-12)  # degree 2: third derivative 0
 

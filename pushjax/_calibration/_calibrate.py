@@ -33,8 +33,10 @@ Together they are the exact Jacobian $J$ of the residuals, hence $\nabla L = J^\
 **Minimiser.** `levenberg_marquardt`, an optax `GradientTransformationExtraArgs`
 taking the Gauss–Newton curvature $J^\top J$: each update solves
 $(J^\top J + \lambda\,\operatorname{diag} J^\top J)\,\Delta = -J^\top r$ from the
-best point so far, shrinking $\lambda$ after a decrease and growing it after an
-increase (Levenberg 1944, Marquardt 1963). Any optax optimiser can be passed instead,
+best point so far (with a floor on the diagonal), shrinking $\lambda$ after a decrease
+and growing it after an increase (Levenberg 1944, Marquardt 1963). The step is the one
+the Newton estimator takes (`pushjax._estimators._least_squares`), with its constants.
+Any optax optimiser can be passed instead,
 but first-order ones need hundreds of simulations where this needs about ten.
 Initial contacts come from a grid over the edge (the best of `grid` per recording).
 
@@ -57,6 +59,8 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
+from .._errors import InputError
+from .._estimators._least_squares import MAX_DAMPING
 from .._model._push import Push, finger_motion
 from .._model._system import PushSystem
 from .._sensing._finger_path import canonical_push, pad_push, push_from_positions
@@ -64,13 +68,12 @@ from .._sensing._force_sensor import ForceSensor, finger_force, sensor_from_arra
 from .._sensing._recording import Recording, RecordingError, check_recording
 from .._simulation._simulate import Outcome, simulate
 from .._types import Array
+from ._levenberg_marquardt import LevenbergMarquardtState, levenberg_marquardt
 
 __all__ = [
     "CALIBRATION_PARAMETERS",
     "CalibrationResult",
-    "LevenbergMarquardtState",
     "calibrate",
-    "levenberg_marquardt",
     "synthetic_recording",
 ]
 
@@ -240,12 +243,12 @@ def synthetic_recording(
     edge, separates, ...): a recording must keep contact for the whole push.
     """
     if not (math.isfinite(noise) and noise >= 0):
-        raise ValueError(f"noise: must be finite and >= 0 dyn, got {noise}")
+        raise InputError(f"noise: must be finite and >= 0 dyn, got {noise}")
     if not (math.isfinite(rate) and rate > 0):
-        raise ValueError(f"rate: must be finite and > 0 Hz, got {rate}")
+        raise InputError(f"rate: must be finite and > 0 Hz, got {rate}")
     num_samples = int(round(duration * rate)) + 1
     if num_samples < 2:
-        raise ValueError(f"rate: {rate} Hz gives fewer than 2 samples in {duration} s")
+        raise InputError(f"rate: {rate} Hz gives fewer than 2 samples in {duration} s")
     t = np.asarray(jnp.linspace(0.0, duration, num_samples))
     push = canonical_push(push, t)
     push = pad_push(push, _segment_count([push]))
@@ -253,7 +256,7 @@ def synthetic_recording(
     item = _Item(push, state0[[0, 2, 3]], float(duration), num_samples)
     (res,) = _simulate_items(system, [item], np.array([state0[1]]), 1, rtol, atol)
     if int(res.outcome) != Outcome.COMPLETED:
-        raise ValueError(
+        raise InputError(
             f"the simulated push ended early ({Outcome(int(res.outcome)).label} at t = "
             f"{float(res.end_time):.4g} s); a recording must keep contact for the whole "
             "push: shorten the push or change the initial contact"
@@ -262,66 +265,6 @@ def synthetic_recording(
     raw = np.asarray(raw) + noise * np.asarray(jax.random.normal(key, (num_samples, 2)))
     finger = np.asarray(jax.vmap(finger_motion, in_axes=(None, 0))(push, jnp.asarray(t))[0])
     return check_recording(t, finger, raw, "<synthetic>")
-
-
-# --------------------------------------------------------------------------------------
-# The optimiser.
-
-
-class LevenbergMarquardtState(NamedTuple):
-    """State of `levenberg_marquardt`: the damping and the best point so far."""
-
-    damping: Array
-    best_params: Array
-    best_value: Array
-    best_grad: Array
-    best_curvature: Array
-    accepted: Array  # whether the last evaluated point became the best
-
-
-def levenberg_marquardt(
-    initial_damping: float = 1e-3, increase: float = 10.0, decrease: float = 0.3
-) -> optax.GradientTransformationExtraArgs:
-    r"""Levenberg–Marquardt as an optax transformation on a flat parameter vector.
-
-    `update(grads, state, params, *, value, curvature)` takes the loss
-    $L = \tfrac12\lVert r\rVert^2$ at `params`, its gradient $g = J^\top r$ and the
-    Gauss–Newton curvature $H = J^\top J$. If `value` is no worse than the best so far,
-    `params` becomes the best point and the damping $\lambda$ is multiplied by
-    `decrease`; otherwise by `increase`. The update moves to
-    $x_\text{best} - (H + \lambda \operatorname{diag} H)^{-1} g$ (Marquardt's scaling),
-    so a rejected step is retried from the best point with more damping.
-    """
-
-    def init(params):
-        p = params.shape[0]
-        return LevenbergMarquardtState(
-            damping=jnp.asarray(initial_damping / decrease),  # the first call decreases it
-            best_params=params,
-            best_value=jnp.asarray(jnp.inf),
-            best_grad=jnp.zeros(p),
-            best_curvature=jnp.eye(p),
-            accepted=jnp.asarray(False),
-        )
-
-    def update(grads, state, params=None, *, value, curvature, **extra_args):
-        del extra_args
-        accept = value <= state.best_value
-        best_params = jnp.where(accept, params, state.best_params)
-        best_value = jnp.where(accept, value, state.best_value)
-        best_grad = jnp.where(accept, grads, state.best_grad)
-        best_curvature = jnp.where(accept, curvature, state.best_curvature)
-        damping = state.damping * jnp.where(accept, decrease, increase)
-        diag = jnp.diag(best_curvature)
-        # A parameter with no effect (zero column of J) would make H singular: floor it.
-        diag = jnp.maximum(diag, 1e-12 * jnp.max(diag))
-        step = -jnp.linalg.solve(best_curvature + damping * jnp.diag(diag), best_grad)
-        new_state = LevenbergMarquardtState(
-            damping, best_params, best_value, best_grad, best_curvature, accept
-        )
-        return best_params + step - params, new_state
-
-    return optax.GradientTransformationExtraArgs(init, update)
 
 
 # --------------------------------------------------------------------------------------
@@ -509,7 +452,8 @@ def calibrate(
     - `optimizer`: an optax transformation on the flat parameter vector (default
       `levenberg_marquardt()`); it gets `value` and `curvature` as extra arguments.
     - `max_iterations`, `tolerance`: stop after this many updates, or once an accepted
-      update lowers the loss by less than `tolerance` (relative).
+      update lowers the loss by less than `tolerance` (relative), or (the default
+      optimiser) once the damping is at its cap and a step still does not lower it.
     - `path_tolerance`: for `push_from_positions`, cm.
     - `batch_size`: pushes simulated per vmapped call (default 1 on CPU, all on an
       accelerator).
@@ -518,43 +462,104 @@ def calibrate(
     Raises `RecordingError` for a recording that cannot be used (a finger path that is
     no piecewise-constant-acceleration push, or a finger that never touches). The
     method is in the module docstring. Returns a `CalibrationResult`.
+
+    The steps: check the arguments, build the problem (`_Problem`), find the initial
+    contacts (`_initial_parameters`), minimise (`_minimise`), then the standard errors
+    and the result (`_result`).
     """
-    recordings = list(recordings)
-    if not recordings:
-        raise ValueError("calibrate: no recordings")
-    fit = tuple(fit)
-    unknown = [name for name in fit if name not in CALIBRATION_PARAMETERS]
-    if unknown or not fit:
-        raise ValueError(
-            f"fit: must name some of {', '.join(CALIBRATION_PARAMETERS)}, got "
-            f"{', '.join(fit) or 'nothing'}"
-        )
-    if grid < 1:
-        raise ValueError(f"grid: must be >= 1, got {grid}")
+    recordings, fit = _checked_arguments(recordings, fit, grid)
     initial = ForceSensor() if initial is None else initial
     problem = _Problem(
         system, recordings, float(normal_angle), float(omega), fit, initial, path_tolerance
     )
-    ns, nr = problem.num_sensor, len(recordings)
+    settings = _Settings(batch_size, rtol, atol)
+    theta = _initial_parameters(problem, initial_contacts, grid, settings)
+    optimizer = levenberg_marquardt() if optimizer is None else optimizer
+    found = _minimise(problem, theta, optimizer, max_iterations, tolerance, settings)
+    return _result(problem, found)
+
+
+class _Settings(NamedTuple):
+    """How each evaluation simulates: pushes per vmapped call, simulation tolerances."""
+
+    batch_size: int | None
+    rtol: float
+    atol: float
+
+
+def _checked_arguments(recordings, fit, grid: int) -> tuple[list[Recording], tuple[str, ...]]:
+    """The recordings as a list and `fit` as a tuple; `ValueError` for bad ones."""
+    recordings = list(recordings)
+    if not recordings:
+        raise InputError("calibrate: no recordings")
+    fit = tuple(fit)
+    unknown = [name for name in fit if name not in CALIBRATION_PARAMETERS]
+    if unknown or not fit:
+        raise InputError(
+            f"fit: must name some of {', '.join(CALIBRATION_PARAMETERS)}, got "
+            f"{', '.join(fit) or 'nothing'}"
+        )
+    if grid < 1:
+        raise InputError(f"grid: must be >= 1, got {grid}")
+    return recordings, fit
+
+
+def _initial_parameters(problem: _Problem, initial_contacts, grid: int, settings: _Settings):
+    """The starting parameter vector: the initial sensor, and a `u0` per recording.
+
+    The contacts are `initial_contacts`, or the best of `grid` points spread over the
+    edge (by each recording's own squared residual, with the initial sensor).
+    """
+    ns, nr = problem.num_sensor, len(problem.recordings)
     theta = np.zeros(ns + nr)
     if initial_contacts is None:
-        lo, hi = float(system.u_lo), float(system.u_hi)
+        lo, hi = float(problem.system.u_lo), float(problem.system.u_hi)
         candidates = lo + (hi - lo) * (np.arange(grid) + 0.5) / grid
         best = np.full(nr, np.inf)
         contacts = np.full(nr, candidates[0])
         for u in candidates:
             theta[ns:] = problem.contact_parameters(np.full(nr, u))
-            residuals, *_ = problem.evaluate(theta, batch_size, rtol, atol, jacobian=False)
+            residuals, *_ = problem.evaluate(theta, *settings, jacobian=False)
             for j, r in enumerate(residuals):
                 if r @ r < best[j]:
                     best[j], contacts[j] = r @ r, u
     else:
         contacts = np.asarray(initial_contacts, dtype=float)
         if contacts.shape != (nr,):
-            raise ValueError(f"initial_contacts: must have shape ({nr},), got {contacts.shape}")
+            raise InputError(f"initial_contacts: must have shape ({nr},), got {contacts.shape}")
     theta[ns:] = problem.contact_parameters(contacts)
+    return theta
 
-    optimizer = levenberg_marquardt() if optimizer is None else optimizer
+
+class _Minimum(NamedTuple):
+    """What `_minimise` found: the best point and how the search went."""
+
+    theta: np.ndarray  # the scaled parameter vector
+    value: float  # the loss ½ Σ r² (scaled residuals)
+    curvature: np.ndarray  # JᵀJ there
+    residuals: list  # per recording, scaled
+    outcomes: list  # per recording, how the simulated push ended
+    initial_residuals: list  # at the starting point
+    iterations: int
+    evaluations: int
+    converged: bool
+
+
+def _minimise(
+    problem: _Problem,
+    theta: np.ndarray,
+    optimizer: optax.GradientTransformation,
+    max_iterations: int,
+    tolerance: float,
+    settings: _Settings,
+) -> _Minimum:
+    """Run `optimizer` from `theta`, keeping the best point evaluated.
+
+    Stops once an accepted update lowers the loss by less than `tolerance` (relative),
+    after `max_iterations` updates, or (Levenberg–Marquardt) when the damping has
+    reached its cap and the last step still did not lower the loss: the last two are
+    convergence.
+    """
     if not isinstance(optimizer, optax.GradientTransformationExtraArgs):
         optimizer = optax.with_extra_args_support(optimizer)
     state = optimizer.init(jnp.asarray(theta))
@@ -564,12 +569,13 @@ def calibrate(
     evaluations = 0
     iterations = 0
     while True:
-        residuals, grad, curvature, outcomes = problem.evaluate(theta, batch_size, rtol, atol)
+        residuals, grad, curvature, outcomes = problem.evaluate(theta, *settings)
         evaluations += 1
         value = problem.loss(residuals)
         if initial_residuals is None:
             initial_residuals = residuals
-        if best is None or value <= best[1]:
+        improved = best is None or value <= best[1]
+        if improved:
             previous = None if best is None else best[1]
             best = (theta.copy(), value, curvature, residuals, outcomes)
             if previous is not None and previous - value <= tolerance * previous:
@@ -577,7 +583,11 @@ def calibrate(
                 break
         if iterations >= max_iterations:
             break
-        if isinstance(state, LevenbergMarquardtState) and float(state.damping) > 1e12:
+        if (
+            isinstance(state, LevenbergMarquardtState)
+            and float(state.damping) >= MAX_DAMPING
+            and not improved
+        ):
             converged = True  # no step from the best point lowers the loss any more
             break
         updates, state = optimizer.update(
@@ -589,14 +599,26 @@ def calibrate(
         )
         theta = np.asarray(optax.apply_updates(jnp.asarray(theta), updates))
         iterations += 1
+    return _Minimum(*best, initial_residuals, iterations, evaluations, converged)
 
-    theta, value, curvature, residuals, outcomes = best
+
+class _StandardErrors(NamedTuple):
+    covariance: np.ndarray  # of the scaled parameter vector
+    stderr: dict  # physical units, as `CalibrationResult.stderr`
+    sigma2: float  # the residual variance σ̂², in scaled units
+
+
+def _standard_errors(problem: _Problem, found: _Minimum) -> _StandardErrors:
+    r"""$\operatorname{cov} = \hat\sigma^2 (J^\top J)^{+}$, $\hat\sigma^2 = \sum r^2/(n - p)$.
+
+    The standard errors of the scaled parameters are mapped to physical units: the
+    sensor scale for the offsets, $\ell\,(1 - \tanh^2\vartheta_j)$ for the contacts.
+    """
+    theta = found.theta
     dof = max(problem.num_residuals - theta.size, 1)
-    sigma2 = 2.0 * value / dof
-    covariance = sigma2 * np.linalg.pinv(curvature)
+    sigma2 = 2.0 * found.value / dof
+    covariance = sigma2 * np.linalg.pinv(found.curvature)
     se = np.sqrt(np.clip(np.diag(covariance), 0.0, None))
-    vector = problem.sensor_vector(theta)
-    sensor = ForceSensor(vector[:2], vector[2], vector[3:])
     stderr: dict = {name: None for name in CALIBRATION_PARAMETERS}
     k = 0
     for name in problem.fit:
@@ -604,23 +626,31 @@ def calibrate(
         values = se[k : k + width] * problem.sensor_scale[k : k + width]
         stderr[name] = float(values[0]) if name == "rotation" else values
         k += width
+    ns = problem.num_sensor
     du = problem.u_half * (1.0 - np.tanh(theta[ns:]) ** 2)
     stderr["contacts"] = se[ns:] * du
+    return _StandardErrors(covariance, stderr, sigma2)
+
+
+def _result(problem: _Problem, found: _Minimum) -> CalibrationResult:
+    """The `CalibrationResult` of the minimum `found`, in physical units."""
+    errors = _standard_errors(problem, found)
+    vector = problem.sensor_vector(found.theta)
     scale = problem.force_scale
     n = problem.num_residuals
     return CalibrationResult(
-        sensor=sensor,
-        stderr=stderr,
-        contacts=problem.contacts(theta),
-        loss=float(2.0 * value * scale**2 / n),
-        initial_loss=float(sum(r @ r for r in initial_residuals) * scale**2 / n),
-        noise=float(math.sqrt(sigma2) * scale),
-        iterations=iterations,
-        evaluations=evaluations,
-        converged=converged,
+        sensor=ForceSensor(vector[:2], vector[2], vector[3:]),
+        stderr=errors.stderr,
+        contacts=problem.contacts(found.theta),
+        loss=float(2.0 * found.value * scale**2 / n),
+        initial_loss=float(sum(r @ r for r in found.initial_residuals) * scale**2 / n),
+        noise=float(math.sqrt(errors.sigma2) * scale),
+        iterations=found.iterations,
+        evaluations=found.evaluations,
+        converged=found.converged,
         fit=problem.fit,
-        outcomes=outcomes,
-        residuals=[scale * r.reshape(-1, 2) for r in residuals],
-        initial_residuals=[scale * r.reshape(-1, 2) for r in initial_residuals],
-        covariance=covariance,
+        outcomes=found.outcomes,
+        residuals=[scale * r.reshape(-1, 2) for r in found.residuals],
+        initial_residuals=[scale * r.reshape(-1, 2) for r in found.initial_residuals],
+        covariance=errors.covariance,
     )
