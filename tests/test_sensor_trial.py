@@ -32,7 +32,8 @@ def test_noise_free_sensor_matches_exact_measurements(runs):
     conv = np.asarray(exact.converged)
     assert conv.any()
     np.testing.assert_allclose(
-        np.asarray(sensed.convergence_time)[conv], np.asarray(exact.convergence_time)[conv],
+        np.asarray(sensed.convergence_time)[conv],
+        np.asarray(exact.convergence_time)[conv],
         atol=5e-3,
     )
     assert np.asarray(sensed.t).shape[-1] == 3001  # the sensor's sample times

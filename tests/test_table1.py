@@ -70,8 +70,23 @@ def test_zero_gain_reproduces_the_open_loop_simulation(variant, request):
         (result.s_hat[0], traj.s),
     ]:
         np.testing.assert_allclose(np.asarray(mine)[valid], np.asarray(ref)[valid], atol=1e-6)
-    # The plant part of the same solve reproduces it as well, from the true state.
-    assert int(result.observer_status[0]) & int(pushjax.GHOStatus.FAILED) == 0
+    assert int(result.flags[0]) & int(pushjax.GHOStatus.FAILED) == 0
+    # The plant part of the same solve reproduces `simulate` from the true state. The
+    # trial solves at rtol = atol = 1e-8 (simulate at 1e-10) over O(10) cm and 1.5 s:
+    # errors of order 1e-7, so 1e-6 is the solver tolerance with a margin of 10.
+    x0 = np.asarray(trials.state0[0])
+    if config.order == 3:
+        x0 = np.asarray(pushjax.initial_state(config.system, push, x0[1], math.pi / 2))
+    plant = pushjax.simulate(config.system, push, jnp.asarray(x0), 1.5, num_samples=1501)
+    valid = np.asarray(plant.valid) & np.asarray(result.valid[0])
+    assert valid.sum() > 100
+    for mine, ref in [
+        (result.u[0], plant.u),
+        (result.omega[0], plant.omega),
+        (result.v_T[0], plant.v_T),
+        (result.s[0], plant.s),
+    ]:
+        np.testing.assert_allclose(np.asarray(mine)[valid], np.asarray(ref)[valid], atol=1e-6)
 
 
 def _decay_rates(result, window=(0.02, 0.4)):
@@ -208,8 +223,8 @@ def test_an_escaping_estimate_is_stopped_and_diverged():
     )
     result = jax.tree.map(np.asarray, pushjax.run_trials(config, trials))
     assert result.outcome[0] == pushjax.TrialOutcome.DIVERGED
-    assert result.observer_status[0] & pushjax.GHOStatus.ESCAPED
-    assert not result.observer_status[0] & pushjax.GHOStatus.FAILED
+    assert result.flags[0] & pushjax.GHOStatus.ESCAPED
+    assert not result.flags[0] & pushjax.GHOStatus.FAILED
     system = config.system
     length = float(system.u_hi - system.u_lo)
     valid = result.valid[0]
@@ -217,7 +232,25 @@ def test_an_escaping_estimate_is_stopped_and_diverged():
     assert np.max(np.abs(result.u_hat[0][valid])) < (1 + pushjax.ESCAPE_EDGES) * length + 1.0
     assert result.end_time[0] < 0.2
     assert result.outcome[1] == pushjax.TrialOutcome.CONVERGED
-    assert not result.observer_status[1] & pushjax.GHOStatus.ESCAPED
+    assert not result.flags[1] & pushjax.GHOStatus.ESCAPED
     for leaf in jax.tree.leaves(result):
         if np.issubdtype(leaf.dtype, np.floating):
             assert not np.any(np.isnan(leaf))
+
+
+def test_an_initial_contact_off_the_edge_is_its_own_outcome():
+    """A true initial contact off the edge is `INVALID_INITIAL` (it was once reported as
+    `SEPARATED`, which it is not), beside a valid trial in the same vmapped batch."""
+    config = pushjax.table1_config("frictionless", duration=0.2, num_saves=201)
+    push = pushjax.Push([0.0, 5.0], [[0.5, 0.0, 0.0]])
+    pushes = jax.tree.map(lambda a: jnp.broadcast_to(a, (2, *a.shape)), push)
+    off = float(config.system.u_hi) + 0.5  # half a cm past the edge's end
+    trials = pushjax.make_trials(
+        config, pushes, np.array([off, 0.5]), np.array([0.4, 0.45]), 10.0, np.zeros((2, 2))
+    )
+    result = pushjax.run_trials(config, trials)
+    assert result.outcome[0] == pushjax.TrialOutcome.INVALID_INITIAL
+    assert result.outcome[1] != pushjax.TrialOutcome.INVALID_INITIAL
+    assert np.all(np.isfinite(result.u_hat)) and np.all(np.isfinite(result.u))
+    summary = pushjax.row_summary(result)
+    assert summary["invalid_initial"] == 1 and summary["separated"] == 0

@@ -1,4 +1,5 @@
-r"""The gain of the Gauthier–Hammouri–Othman observer, in closed form (MODEL.md).
+r"""The gain of the Gauthier–Hammouri–Othman observer, in closed form (docs: Model,
+"The GHO observer").
 
 In the coordinates $z = \Phi(x) = (y, L_f y, \dots, L_f^{n-1} y)$ a single-output
 system is a chain of integrators, $\dot z = A z + e_n\,\varphi(z)$, $y = C z$, with
@@ -28,6 +29,7 @@ import math
 import jax.numpy as jnp
 import numpy as np
 
+from .._errors import InputError
 from .._types import Array
 
 __all__ = ["gho_gain", "gho_gain_matrix", "shift_matrix"]
@@ -35,12 +37,20 @@ __all__ = ["gho_gain", "gho_gain_matrix", "shift_matrix"]
 
 def _check_order(n) -> int:
     if isinstance(n, bool) or int(n) != n or int(n) < 1:
-        raise ValueError(f"observer order n: must be an integer >= 1, got {n!r}")
+        raise InputError(f"observer order n: must be an integer >= 1, got {n!r}")
     return int(n)
 
 
 def shift_matrix(n: int) -> np.ndarray:
-    """The `(n, n)` upper shift matrix `A` (`A[i, i+1] = 1`): a chain of integrators."""
+    """The `(n, n)` upper shift matrix `A` (`A[i, i+1] = 1`): a chain of integrators.
+
+    **Arguments**
+
+    - `n`: the observer order (number of states), an integer >= 1.
+
+    **Returns** the NumPy float64 `(n, n)` matrix $A$ of $\\dot z = Az$ in the GHO
+    coordinates (dimensionless). Raises `pushjax.InputError` for a bad `n`.
+    """
     n = _check_order(n)
     return np.eye(n, k=1)
 
@@ -48,7 +58,11 @@ def shift_matrix(n: int) -> np.ndarray:
 def gho_gain_matrix(n: int, lam) -> Array:
     r"""$S_\infty$, `(n, n)`: $S(i,j) = (-1)^{i+j}\binom{i+j-2}{j-1}/\lambda^{i+j-1}$ (1-based).
 
-    `lam` $= \lambda > 0$ (1/s). Entries scale like $\lambda^{-(i+j-1)}$; for large
+    **Arguments**: `n`, the observer order (an integer >= 1); `lam` $= \lambda > 0$
+    (1/s). **Returns** the `(n, n)` matrix; entry $(i, j)$ is in
+    $\mathrm{s}^{i+j-1}$.
+
+    Entries scale like $\lambda^{-(i+j-1)}$; for large
     $n$ and small $\lambda$ the matrix is badly conditioned, which is why the gain
     is taken from `gho_gain`'s closed form, not from inverting this.
     """
@@ -62,8 +76,13 @@ def gho_gain_matrix(n: int, lam) -> Array:
 def gho_gain(n: int, lam) -> Array:
     r"""The gain vector $S_\infty^{-1}C^\top = (\binom{n}{k}\lambda^k)_{k=1..n}$, `(n,)`.
 
-    Units: component $k$ is in $\mathrm{s}^{-k}$. `lam = 0` gives the zero gain (the
-    observer is then an open-loop copy of the plant).
+    **Arguments**
+
+    - `n`: the observer order, an integer >= 1 (4 frictionless, 3 rolling).
+    - `lam`: $\lambda \ge 0$, 1/s (traceable, vmappable).
+
+    **Returns** `(n,)`; component $k$ is in $\mathrm{s}^{-k}$. `lam = 0` gives the zero
+    gain (the observer is then an open-loop copy of the plant).
     """
     n = _check_order(n)
     k = np.arange(1, n + 1)

@@ -1,4 +1,4 @@
-r"""The Gauthier–Hammouri–Othman (GHO) observer for the disk–polygon push (MODEL.md).
+r"""The Gauthier–Hammouri–Othman (GHO) observer for the disk–polygon push (docs/model.md).
 
 **Observer** (the paper's (11) and (13)). With the plant's vector field $f$ and the
 measured contact coordinate $s$ on the finger,
@@ -63,13 +63,14 @@ from __future__ import annotations
 
 import enum
 import math
-from typing import NamedTuple
+from typing import ClassVar, NamedTuple
 
 import diffrax
 import equinox as eqx
 import jax
 import jax.numpy as jnp
 
+from .._errors import InputError
 from .._model._dynamics import (
     finger_in_contact_frame,
     frictionless_vector_field,
@@ -81,6 +82,7 @@ from .._model._push import Push, finger_motion, jump_times
 from .._model._system import PushSystem, known_contact
 from .._observability._lie import lie_derivatives
 from .._types import Array
+from ._base import AbstractContinuousObserver, EstimatorStatus
 from ._gain import gho_gain
 
 __all__ = [
@@ -101,7 +103,12 @@ INVERSES = ("plain", "damped")
 
 
 class GHOStatus(enum.IntFlag):
-    """Per-trial observer status flags (combined with `|`; 0 is a clean run)."""
+    """The GHO observer's own per-run flags (combined with `|`; 0 is a clean run).
+
+    `SINGULAR`, `FAILED` and `ESCAPED` have the values of the neutral
+    `pushjax.EstimatorStatus` flags; `NEAR_SINGULAR` and `GUARDED` are the GHO's own
+    diagnostics (see each member's comment). `label` joins the set flags' names.
+    """
 
     OK = 0
     NEAR_SINGULAR = 1  # σ_min(B̂) fell below `near_singular` at some time
@@ -119,11 +126,11 @@ def _positive(value, where: str, *, allow_zero=False) -> float:
     x = float(value)
     if not math.isfinite(x) or x < 0 or (x == 0 and not allow_zero):
         bound = ">= 0" if allow_zero else "> 0"
-        raise ValueError(f"{where}: must be a finite number {bound}, got {value!r}")
+        raise InputError(f"{where}: must be a finite number {bound}, got {value!r}")
     return x
 
 
-class GHOObserver(eqx.Module):
+class GHOObserver(AbstractContinuousObserver):
     """Parameters of the GHO observer (an immutable pytree; see the module docs).
 
     **Arguments**
@@ -175,9 +182,9 @@ class GHOObserver(eqx.Module):
     ):
         contact = known_contact(system, contact, "observer.contact", "the GHO observer")
         if inverse not in INVERSES:
-            raise ValueError(f"observer.inverse: must be one of {INVERSES}, got {inverse!r}")
+            raise InputError(f"observer.inverse: must be one of {INVERSES}, got {inverse!r}")
         if map_inputs not in ("drift", "current"):
-            raise ValueError(
+            raise InputError(
                 f"observer.map_inputs: must be 'drift' or 'current', got {map_inputs!r}"
             )
         self.system = system
@@ -213,7 +220,65 @@ class GHOObserver(eqx.Module):
 
     @property
     def guard_flag(self) -> GHOStatus:
+        """The flag the guard event sets: `GUARDED` (damped) or `SINGULAR` (plain)."""
         return GHOStatus.GUARDED if self.inverse == "damped" else GHOStatus.SINGULAR
+
+    # -- the estimator interface (`pushjax.AbstractContinuousObserver`) --
+
+    name: ClassVar[str] = "gho"
+    #: The diagnostic integrals: time near the singular set, time past the guard.
+    num_diagnostics: ClassVar[int] = 2
+
+    def for_trial(self, push: Push, lam) -> GHOObserver:
+        """This observer with a trial's finger motion and rate λ (1/s)."""
+        return eqx.tree_at(lambda o: (o.push, o.lam), self, (push, lam))
+
+    def observer_field(self, t, x_hat, s):
+        r"""$\dot{\hat x}$ (`gho_vector_field`) and the diagnostic integrands
+        $(1 - \sigma/\theta)_+^2$ for θ = `near_singular` and the guard threshold: each
+        positive iff σ = σ_min(B̂) is below θ (C¹ indicators to integrate)."""
+        dx_hat, corr = gho_vector_field(self, t, x_hat, s)
+        # With zero gain there is no correction, hence no singularity to report.
+        active = self.lam > 0
+        diagnostics = jnp.stack(
+            [
+                jnp.where(active, _below(corr.sigma, self.near_singular), 0.0),
+                jnp.where(active, _below(corr.sigma, self.guard_threshold), 0.0),
+            ]
+        )
+        return dx_hat, diagnostics
+
+    def stop_condition(self, integrals):
+        """Plain inverse: stop (`SINGULAR`) once the guard integral becomes positive."""
+        if self.inverse != "plain":
+            return None
+        return integrals[1] - _TINY
+
+    def run_flags(self, integrals, singular):
+        """`GHOStatus` flags from the integrals; `SINGULAR` is also the neutral status."""
+        guarded = (integrals[1] > 0) | singular
+        flags = jnp.where(integrals[0] > 0, int(GHOStatus.NEAR_SINGULAR), 0)
+        flags = flags | jnp.where(guarded, int(self.guard_flag), 0)
+        plain = self.inverse == "plain"
+        status = jnp.where(guarded & plain, int(EstimatorStatus.SINGULAR), 0)
+        return status, flags
+
+    def flag_names(self) -> dict[str, int]:
+        """The flags counted in tables: `near_singular`, `guarded`."""
+        return {
+            "near_singular": int(GHOStatus.NEAR_SINGULAR),
+            "guarded": int(GHOStatus.GUARDED),
+        }
+
+
+#: The guard integral is exactly 0 until σ drops below its threshold: any positive
+#: value (past this round-off floor) means the observer got there.
+_TINY = 1e-30
+
+
+def _below(sigma, threshold) -> Array:
+    """`(1 - σ/θ)₊²`: zero unless σ < θ, C¹ (a smooth indicator to integrate)."""
+    return jnp.maximum(1.0 - sigma / threshold, 0.0) ** 2
 
 
 def _field(obs: GHOObserver, x, v_F, a_F, friction=None):
@@ -235,12 +300,6 @@ def _inputs(obs: GHOObserver, t):
     return v_F, a_F
 
 
-def observer_field(obs: GHOObserver, t, x) -> Array:
-    """The plant's vector field at `x` with the finger inputs at time `t`, `(n,)`."""
-    v_F, a_F = _inputs(obs, t)
-    return _field(obs, x, v_F, a_F)
-
-
 def _map_and_jacobian(obs: GHOObserver, t, x):
     v_F, a_F = _inputs(obs, t)
     jet = _jet(obs, x, v_F)
@@ -251,12 +310,36 @@ def _map_and_jacobian(obs: GHOObserver, t, x):
 
 
 def observer_map(obs: GHOObserver, t, x) -> Array:
-    r"""$\Phi(x) = (s, L_f s, \dots, L_f^{n-1} s)$ at time `t` (inputs frozen), `(n,)`."""
+    r"""The observer's change of coordinates $\Phi(x) = (s, L_f s, \dots, L_f^{n-1} s)$.
+
+    $L_f$ is the Lie derivative along the plant's vector field with the finger inputs
+    frozen at time `t`: $v_F(t)$, and $a_F(t)$ with `map_inputs="current"` or $0$
+    with `map_inputs="drift"` (the paper's (13)). Support friction is its exact
+    second-order Taylor model at `x` (the module docs), so $\Phi(x)$ is exact. Since
+    $\dot s = r\omega$ in every mode, $\Phi = (s, r\omega, r\dot\omega, r\ddot\omega)$
+    (frictionless) or $(s, r\omega, r\dot\omega)$ (rolling).
+
+    **Arguments:** `obs`, a `GHOObserver`; `t`, time, s; `x`, a state `(n,)`:
+    `(s, u, ω, v_T)` frictionless or `(s, u, ω)` rolling (cm, cm, rad/s, cm/s).
+
+    **Returns** $\Phi(x)$ `(n,)`; entry $k = 0..n-1$ is $L_f^k s$, in cm/s$^k$.
+    """
     return _map_and_jacobian(obs, t, x)[0]
 
 
 def observer_map_jacobian(obs: GHOObserver, t, x) -> tuple[Array, Array]:
-    r"""`(Φ(x), ∂Φ/∂x (x))`, shapes `(n,)` and `(n, n)`."""
+    r"""$\Phi(x)$ and its Jacobian $\partial\Phi/\partial x$, in one pass.
+
+    $\Phi$ as in `observer_map`; the Jacobian is `jax.jacfwd` of it (through the
+    friction's Taylor model at `x`, exact there to the second derivatives that
+    $\partial\Phi/\partial x$ needs for $n \le 4$). Its first two rows are $e_s$ and
+    $r e_\omega$.
+
+    **Arguments:** as `observer_map`.
+
+    **Returns** `(phi, jacobian)`, shapes `(n,)` and `(n, n)`; `jacobian[k, i]` is
+    $\partial L_f^k s / \partial x_i$, in cm/s$^k$ per unit of $x_i$.
+    """
     value, jac, _ = _map_and_jacobian(obs, t, x)
     return value, jac
 
@@ -328,23 +411,64 @@ def _correction(obs: GHOObserver, jac: Array, error) -> GHOCorrection:
 
 
 def gho_correction(obs: GHOObserver, t, x_hat, error) -> GHOCorrection:
-    r"""Solve $\partial\Phi/\partial x(\hat x)\,\delta = S_\infty^{-1}C^\top e$, $e = \hat s - s$.
+    r"""The observer's correction: $\delta$ solving $\partial\Phi/\partial x(\hat x)\,\delta
+    = S_\infty^{-1}C^\top e$, with $e = \hat s - s$.
 
-    Guarded as the module docs say; returns a `GHOCorrection`.
+    $S_\infty^{-1}C^\top = (\binom{n}{k}\lambda^k)_{k=1..n}$ (`pushjax.gho_gain`). The
+    first two rows give $\delta_s = b_1$ and $\delta_\omega = b_2/r$; the rest is the
+    reduced system for the free coordinates, solved in the GHO's natural scaling with
+    the Tikhonov guard (`inverse="plain"`) or selective damping (`inverse="damped"`),
+    as the module docs say. It never divides by zero.
+
+    **Arguments:** `obs`, a `GHOObserver`; `t`, time, s; `x_hat`, the estimate `(n,)`;
+    `error`, the output error $e = \hat s - s$, cm.
+
+    **Returns** a `GHOCorrection`: `delta` `(n,)` in the state's units per second
+    (what $\dot{\hat x}$ loses), `sigma` ($\sigma_{\min}(\hat B)$, dimensionless) and
+    `damping` (the $\mu$ used).
     """
     _, jac, _ = _map_and_jacobian(obs, t, x_hat)
     return _correction(obs, jac, error)
 
 
 def gho_vector_field(obs: GHOObserver, t, x_hat, s_measured) -> tuple[Array, GHOCorrection]:
-    r"""The observer's right-hand side $\dot{\hat x} = f(\hat x) - \delta$, and the correction."""
+    r"""The observer's right-hand side (the paper's (11)),
+
+    $$\dot{\hat x} = f(\hat x;\, v_F(t), a_F(t))
+      - \Big[\frac{\partial\Phi}{\partial x}(\hat x)\Big]^{-1} S_\infty^{-1}C^\top
+      (\hat s - s),$$
+
+    with $f$ the plant's vector field (`pushjax.frictionless_vector_field` or
+    `pushjax.rolling_vector_field`, support friction by its Taylor model at $\hat x$,
+    exact there) at the true finger inputs, and the correction from `gho_correction`.
+
+    **Arguments:** `obs`, a `GHOObserver`; `t`, time, s; `x_hat`, the estimate `(n,)`
+    (cm, cm, rad/s[, cm/s]); `s_measured`, the measured contact coordinate $s$ on the
+    finger, cm.
+
+    **Returns** `(x_hat_dot, correction)`: $\dot{\hat x}$ `(n,)` (the state's units
+    per second) and the `GHOCorrection` subtracted in it.
+    """
     _, jac, field = _map_and_jacobian(obs, t, x_hat)
     corr = _correction(obs, jac, x_hat[0] - s_measured)
     return field - corr.delta, corr
 
 
 def perceived_pose(obs: GHOObserver, t, x_hat) -> Array:
-    """The object's world pose `(x, y, θ)` implied by the estimate at time `t`."""
+    r"""The object's world pose implied by the estimate at time `t`.
+
+    With the finger at $p_F(t)$ (the known push) and the estimated contact
+    $(\hat s, \hat u)$: the centroid is $p_c = p_F + (r + d)\,n + \hat u\,T$, with
+    $n = (\cos\varphi, \sin\varphi)$, $T = (-\sin\varphi, \cos\varphi)$ and
+    $\varphi = \hat s / r$, and the orientation is $\theta = \varphi - \angle n_b$ ($n_b$
+    the pushed edge's outward normal in the body frame); see `pushjax.world_pose`.
+
+    **Arguments:** `obs`, a `GHOObserver`; `t`, time, s; `x_hat`, the estimate `(n,)`
+    (only $\hat s$, $\hat u$ are used).
+
+    **Returns** `(x, y, θ)` `(3,)`: the centroid in cm (world frame) and the rotation
+    in rad that takes the vertices as given to the world.
+    """
     p_F = finger_motion(obs.push, t)[0]
     return world_pose(obs.system, x_hat, p_F)
 
@@ -373,11 +497,33 @@ def _status(obs: GHOObserver, sigma, finite) -> Array:
 
 
 def gho_init(obs: GHOObserver, estimate0, time=0.0) -> GHOState:
-    """The state at `time` with estimate `estimate0` `(n,)`."""
+    r"""The observer's state at `time`, before any measurement, like optax's `init`.
+
+    **Arguments:** `obs`, a `GHOObserver`; `estimate0`, the initial estimate
+    $\hat x_0$ `(n,)`: `(s, u, ω, v_T)` frictionless or `(s, u, ω)` rolling (cm, cm,
+    rad/s, cm/s); `time`, s (default 0).
+
+    **Returns** a `GHOState` with `sigma = min_sigma` $=\sigma_{\min}(\hat B)$ at
+    $\hat x_0$ (the distance of $\partial\Phi/\partial x$ to singularity, see the
+    module docs) and `status` the `GHOStatus` flags it already sets
+    (`NEAR_SINGULAR`, `SINGULAR` or `GUARDED` from $\sigma$; `FAILED` if $\hat x_0$
+    is not finite).
+    """
     x = jnp.asarray(estimate0, dtype=float)
     t = jnp.asarray(time, dtype=float)
     sigma = gho_correction(obs, t, x, 0.0).sigma
     return GHOState(t, x, sigma, sigma, _status(obs, sigma, jnp.all(jnp.isfinite(x))))
+
+
+def _held_measurement_field(t, x_hat, args):
+    """`gho_vector_field` for diffrax, with `(obs, s_measured)` passed as `args`.
+
+    A module-level function, so that every `gho_step` builds an equal `ODETerm`: a
+    term closing over the measurement would be a new static pytree each call, and
+    diffrax's jitted solve would recompile for every sample.
+    """
+    obs, s_measured = args
+    return gho_vector_field(obs, t, x_hat, s_measured)[0]
 
 
 def gho_step(
@@ -390,25 +536,44 @@ def gho_step(
     atol: float = 1e-8,
     max_steps: int = 4096,
 ) -> GHOState:
-    """Advance the observer by `dt` seconds holding the measurement `s_measured` (cm).
+    r"""Advance the observer by `dt` seconds holding the measurement `s_measured`.
 
-    This is the zero-order hold of a sampled contact sensor: one call per sample.
-    Tsit5 with adaptive steps that land on the push's acceleration jumps. A failed
-    solve keeps the previous estimate and sets `GHOStatus.FAILED`.
+    This is the zero-order hold of a sampled contact sensor, one call per sample, like
+    optax's `update`: it integrates $\dot{\hat x}$ = `gho_vector_field(obs, t, x̂,
+    s_measured)` from `state.time` to `state.time + dt` with Tsit5 and adaptive steps
+    (`diffrax.PIDController(rtol, atol)`), clipped to land on the push's acceleration
+    jumps (`diffrax.ClipStepSizeController`) so that no step straddles one. The
+    measurement is passed to the solve as data, so repeated un-jitted calls with new
+    measurements reuse one compiled solve.
+
+    **Arguments**
+
+    - `obs`: the `GHOObserver`; `state`: the `GHOState` before the step (`gho_init`).
+    - `s_measured`: the measured contact coordinate $s$ on the finger, cm.
+    - `dt`: the hold time (the sample period), s.
+    - `rtol`, `atol`: the step-size controller's tolerances (of the state's units);
+      `max_steps`: the solver's step limit.
+
+    **Returns** the `GHOState` at `state.time + dt`: the estimate, $\sigma_{\min}(\hat B)$
+    there, the smallest $\sigma$ so far and the accumulated `GHOStatus` flags. A
+    failed solve (too many steps, or a non-finite estimate) keeps the previous time
+    and estimate and sets `GHOStatus.FAILED`.
     """
     t0 = state.time
     t1 = t0 + jnp.asarray(dt, dtype=float)
-    term = diffrax.ODETerm(lambda t, y, args: gho_vector_field(obs, t, y, s_measured)[0])
+    controller = diffrax.PIDController(rtol=rtol, atol=atol)
+    jumps = jump_times(obs.push)
+    if jumps.shape[0]:  # (an empty jump_ts is an error in diffrax)
+        controller = diffrax.ClipStepSizeController(controller, jump_ts=jumps)
     sol = diffrax.diffeqsolve(
-        term,
+        diffrax.ODETerm(_held_measurement_field),
         diffrax.Tsit5(),
         t0,
         t1,
         None,
         state.estimate,
-        stepsize_controller=diffrax.PIDController(
-            rtol=rtol, atol=atol, jump_ts=jump_times(obs.push)
-        ),
+        args=(obs, jnp.asarray(s_measured, dtype=float)),
+        stepsize_controller=controller,
         max_steps=max_steps,
         throw=False,
     )

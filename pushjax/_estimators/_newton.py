@@ -9,7 +9,7 @@ steps per window, and carries the fit forward as the next window's starting gues
 **Model.** The contact mode is known (as for GHO). Frictionless contact has the state
 $x = (s, u, \omega, v_T)$ and `pushjax.frictionless_vector_field`; rolling contact has
 $x = (s, u, \omega)$ and `pushjax.rolling_vector_field`, with $v_T = v_{FT} + d\,\omega$
-(MODEL.md). Both are driven by the known finger motion.
+(docs/model.md). Both are driven by the known finger motion.
 
 **Window problem.** With measurements $\tilde s_i$ at $t_i = i/f_s$ (the sensor rate
 $f_s$, 2000 Hz), window $k$ holds the samples $j_k, \dots, j_k + W$ with $j_k = kS$
@@ -33,7 +33,9 @@ $$\big(J^\top J + \lambda\,\operatorname{diag} J^\top J\big)\,\delta = -J^\top r
 with $\Pi$ the projection on the box of possible states (the contact on the edge,
 bounded $\omega$ and tangential slip; see `NewtonEstimator`). A step is kept if it
 does not increase the cost ($\lambda \leftarrow \lambda/3$), and is otherwise
-rejected ($\lambda \leftarrow 4\lambda$). Each window tries exactly `iterations`
+rejected ($\lambda \leftarrow 4\lambda$); the step, with a floor on Marquardt's
+diagonal, is `pushjax._estimators._least_squares`'s, which the calibration's
+optimiser (`pushjax.levenberg_marquardt`) shares. Each window tries exactly `iterations`
 steps (the first window, whose guess is the initial estimate rather than a
 propagated fit, `first_iterations`), so the estimator is a fixed-shape `lax.scan`
 that jits and vmaps; $\lambda$ starts at 1 and is carried from window to window.
@@ -64,14 +66,14 @@ steps is `DIVERGED`. An estimated contact off the edge is `OUTSIDE_EDGE`.
 
 **Trials.** `newton_trial` is the Newton counterpart of `pushjax.gho_trial`: the same
 `TrialConfig`, `Trial`, plant record, sensor readings and `TrialResult`, so both run on
-the same trials (`pushjax.run_trials(..., estimator="newton")`).
+the same trials (`pushjax.run_trials` with `TrialConfig(estimator=NewtonEstimator(...))`).
 """
 
 from __future__ import annotations
 
 import enum
 import math
-from typing import NamedTuple
+from typing import ClassVar, NamedTuple
 
 import diffrax
 import equinox as eqx
@@ -79,12 +81,18 @@ import jax
 import jax.numpy as jnp
 import optimistix as optx
 
+from .._errors import InputError
 from .._model._dynamics import contact_frame, frictionless_vector_field, rolling_vector_field
 from .._model._push import Push, finger_motion, jump_times
 from .._model._system import PushSystem, known_contact
+from .._simulation._solve import solve_fixed_mode
 from .._types import Array, ContactState
+from ._base import AbstractEstimator, EstimatorRun, EstimatorStatus
+from ._least_squares import accept_or_reject, marquardt_step
 
 __all__ = [
+    "NewtonDetails",
+    "newton_estimate",
     "InitialPose",
     "NewtonEstimator",
     "NewtonRun",
@@ -94,12 +102,12 @@ __all__ = [
     "newton_init",
     "newton_run",
     "newton_step",
-    "num_windows",
     "rest_state",
     "window_residual",
 ]
 
 SOLVERS = ("projected", "optimistix")
+INITIALS = ("pose", "estimate")
 
 
 class NewtonStatus(enum.IntFlag):
@@ -123,13 +131,13 @@ def _positive(value, where: str) -> float:
     try:
         x = float(value)
     except (TypeError, ValueError):
-        raise ValueError(f"{where}: must be a number, got {value!r}") from None
+        raise InputError(f"{where}: must be a number, got {value!r}") from None
     if not (math.isfinite(x) and x > 0):
-        raise ValueError(f"{where}: must be a finite number > 0, got {value!r}")
+        raise InputError(f"{where}: must be a finite number > 0, got {value!r}")
     return x
 
 
-class NewtonEstimator(eqx.Module):
+class NewtonEstimator(AbstractEstimator):
     """Parameters of Zimmer's moving-window Newton estimator (an immutable pytree).
 
     **Arguments**
@@ -163,7 +171,15 @@ class NewtonEstimator(eqx.Module):
       its own `init`/`step` (so the count may be traced and the loop stays fixed-shape),
       with the result projected on the box only at the end of each window; the initial
       pose (`initial_pose`) always uses the projected steps, whose Jacobian it needs.
+    - `initial`: how `estimate` starts its first window. `"pose"` (default): from the
+      initial pose solved on that window's samples (`initial_pose`, which assumes the
+      push starts with the object at rest relative to the finger), with `pose_starts`
+      grid starts (default 8) plus the initial estimate's `u`, `pose_iterations` steps
+      each (default 10). `"estimate"`: from the initial estimate (Zimmer's estimator
+      alone).
     """
+
+    name: ClassVar[str] = "newton"
 
     system: PushSystem
     push: Push
@@ -181,6 +197,9 @@ class NewtonEstimator(eqx.Module):
     atol: float = eqx.field(static=True)
     max_steps: int = eqx.field(static=True)
     solver: str = eqx.field(static=True)
+    initial: str = eqx.field(static=True)
+    pose_starts: int = eqx.field(static=True)
+    pose_iterations: int = eqx.field(static=True)
 
     def __init__(
         self,
@@ -201,26 +220,29 @@ class NewtonEstimator(eqx.Module):
         atol: float = 1e-8,
         max_steps: int = 256,
         solver: str = "projected",
+        initial: str = "pose",
+        pose_starts: int = 8,
+        pose_iterations: int = 10,
     ):
         sample_rate = _positive(sample_rate, "newton.sample_rate")
         w = round(_positive(window, "newton.window") * sample_rate)
         s = round(_positive(stride, "newton.stride") * sample_rate)
         if w < 2:
-            raise ValueError(
+            raise InputError(
                 f"newton.window: {window} s is {w} samples at {sample_rate:g} Hz; a window "
                 "needs at least 2 samples beyond its first"
             )
         if not 1 <= s <= w:
-            raise ValueError(
+            raise InputError(
                 f"newton.stride: {stride} s is {s} samples at {sample_rate:g} Hz; it must be "
                 f"between 1 sample and the window ({w} samples)"
             )
         for name, value in [("iterations", iterations), ("first_iterations", first_iterations)]:
             if isinstance(value, bool) or int(value) != value or value < 1:
-                raise ValueError(f"newton.{name}: must be an integer >= 1, got {value!r}")
+                raise InputError(f"newton.{name}: must be an integer >= 1, got {value!r}")
         contact = known_contact(system, contact, "newton.contact", "the estimator")
         if solver not in SOLVERS:
-            raise ValueError(f"newton.solver: must be one of {SOLVERS}, got {solver!r}")
+            raise InputError(f"newton.solver: must be one of {SOLVERS}, got {solver!r}")
         self.system = system
         self.push = push
         self.damping = jnp.asarray(_positive(damping, "newton.damping"))
@@ -243,11 +265,34 @@ class NewtonEstimator(eqx.Module):
         self.atol = _positive(atol, "newton.atol")
         self.max_steps = int(max_steps)
         self.solver = solver
+        if initial not in INITIALS:
+            raise InputError(f"newton.initial: must be one of {INITIALS}, got {initial!r}")
+        for name, value in [("pose_starts", pose_starts), ("pose_iterations", pose_iterations)]:
+            if isinstance(value, bool) or int(value) != value or value < 1:
+                raise InputError(f"newton.{name}: must be an integer >= 1, got {value!r}")
+        self.initial = initial
+        self.pose_starts = int(pose_starts)
+        self.pose_iterations = int(pose_iterations)
 
-    @property
-    def order(self) -> int:
-        """The state dimension: 4 frictionless `(s, u, ω, v_T)`, 3 rolling `(s, u, ω)`."""
-        return 4 if self.contact == "frictionless" else 3
+    def check_sample_rate(self, rate: float, where: str) -> None:
+        """The windows count samples at `sample_rate`: the measurements must match it."""
+        if float(rate) != self.sample_rate:
+            raise InputError(
+                f"{where}.sample_rate: {self.sample_rate:g} Hz, but the samples come at "
+                f"{float(rate):g} Hz"
+            )
+
+    def flag_names(self) -> dict[str, int]:
+        """The Newton flags counted in tables: windows off the edge, diverged windows."""
+        return {
+            "outside_edge": int(NewtonStatus.OUTSIDE_EDGE),
+            "window_diverged": int(NewtonStatus.DIVERGED),
+        }
+
+    def estimate(self, times, s_measured, valid, estimate0, solver=None) -> EstimatorRun:
+        """Run the estimator on samples at `t_i = i / sample_rate` (see `newton_estimate`)."""
+        del times, solver  # the samples are at i / sample_rate; the window solves are own
+        return newton_estimate(self, s_measured, valid, estimate0)
 
 
 def full_state(est: NewtonEstimator, x: Array, t) -> ContactState:
@@ -275,27 +320,23 @@ def _window_trajectory(est: NewtonEstimator, x0: Array, j, num: int) -> tuple[Ar
         _, v_F, a_F = finger_motion(est.push, t)
         return vector_field(est.system, y, v_F, a_F)[0]
 
-    # The finger acceleration jumps where the push's segments end. Step to just before
-    # and restart just after each jump, so that no Runge–Kutta stage straddles one.
-    controller = diffrax.PIDController(rtol=est.rtol, atol=est.atol)
-    jumps = jump_times(est.push)
-    if jumps.shape[0]:  # (an empty jump_ts is an error in diffrax)
-        controller = diffrax.ClipStepSizeController(controller, jump_ts=jumps)
-    sol = diffrax.diffeqsolve(
+    sol = solve_fixed_mode(
         diffrax.ODETerm(field),
-        diffrax.Tsit5(),
+        x0,
         ts[0],
         ts[-1],
-        None,
-        x0,
+        rtol=est.rtol,
+        atol=est.atol,
+        max_steps=est.max_steps,
+        # The finger acceleration jumps where the push's segments end: steps stop just
+        # before and restart just after each jump, so that no Runge–Kutta stage
+        # straddles one.
+        jumps=jump_times(est.push),
         # Dense output evaluated at the samples at once: far quicker to compile (and to
         # run under vmap) than SaveAt(ts=...)'s per-step saving loop.
-        saveat=diffrax.SaveAt(dense=True),
-        stepsize_controller=controller,
+        dense=True,
         # Forward mode, because the Jacobian is taken by jax.jacfwd (few parameters).
         adjoint=diffrax.ForwardMode(),
-        max_steps=est.max_steps,
-        throw=False,
     )
     ys = jax.vmap(sol.evaluate)(ts)
     ok = (sol.result == diffrax.RESULTS.successful) & jnp.all(jnp.isfinite(ys))
@@ -334,8 +375,22 @@ def _project(est: NewtonEstimator, x: Array, t) -> Array:
 
 
 def _with_primal(residual, p):
+    """`residual(p)` with `r` also in the auxiliary output, so that one `jax.jacfwd`
+    gives `J` and `r` together."""
     r, (aux, ok) = residual(p)
     return r, (r, aux, ok)
+
+
+class _WindowPoint(NamedTuple):
+    """A point evaluated by `_levenberg_marquardt`. It keeps `J` and `r`: `JᵀJ` and `Jᵀr`
+    are formed once per step, for the best point, after `accept_or_reject`."""
+
+    params: Array
+    cost: Array  # Σ r², inf for a failed evaluation
+    jacobian: Array
+    residual: Array
+    aux: object
+    ok: Array
 
 
 def _levenberg_marquardt(residual, p0: Array, damping, iterations: int, project):
@@ -344,8 +399,9 @@ def _levenberg_marquardt(residual, p0: Array, damping, iterations: int, project)
     `residual(p) -> (r, (aux, ok))`, and `project` maps a candidate into the search
     box. The loop evaluates `iterations + 1` points (the start, then one candidate per
     step) at a single traced `jax.jacfwd` of the residual, which keeps compile time
-    down. Returns `(p, r, J, aux, ok, damping, accepted)` at the best point found (the
-    start if no step was accepted).
+    down; accepting, damping and stepping are `pushjax._estimators._least_squares`'s
+    (Marquardt's scaled damping, floored). Returns `(p, r, J, aux, ok, damping,
+    accepted)` at the best point found (the start if no step was accepted).
     """
 
     def evaluate(p):
@@ -353,34 +409,27 @@ def _levenberg_marquardt(residual, p0: Array, damping, iterations: int, project)
         cost = jnp.where(ok & jnp.all(jnp.isfinite(r)), jnp.sum(r**2), jnp.inf)
         # A failed evaluation must not feed NaN into the next step's linear solve.
         J = jnp.where(jnp.isfinite(cost), J, 0.0)
-        return J, r, aux, ok, cost
+        return _WindowPoint(p, cost, J, r, aux, ok)
 
     def body(i, carry):
         candidate, best, lam, accepted = carry
-        new = (candidate, *evaluate(candidate))
         first = i == 0
-        better = first | (new[-1] <= best[-1])
-        best = jax.tree.map(lambda a, b: jnp.where(better, a, b), new, best)
+        best, lam, better = accept_or_reject(best, evaluate(candidate), lam, first=first)
         accepted = accepted + (better & ~first).astype(jnp.int32)
-        lam = jnp.where(first, lam, jnp.clip(jnp.where(better, lam / 3.0, lam * 4.0), 1e-12, 1e8))
-        p, J, r = best[0], best[1], best[2]
-        JtJ = J.T @ J
-        # Marquardt's scaling. The floor keeps the system regular for a parameter that
-        # the window cannot see (a zero column of J, e.g. in an all-invalid window).
-        scale = jnp.diag(JtJ)
-        scale = jnp.maximum(scale, 1e-12 * jnp.max(scale) + 1e-30)
-        delta = jnp.linalg.solve(JtJ + lam * jnp.diag(scale), -(J.T @ r))
-        candidate = project(p + delta)
-        candidate = jnp.where(jnp.all(jnp.isfinite(candidate)), candidate, p)
+        J, r = best.jacobian, best.residual
+        delta = marquardt_step(J.T @ J, J.T @ r, lam)
+        candidate = project(best.params + delta)
+        # A failed best point has J = 0 but may have r = NaN, so Jᵀr and the step are
+        # NaN: stay at the best point.
+        candidate = jnp.where(jnp.all(jnp.isfinite(candidate)), candidate, best.params)
         return candidate, best, lam, accepted
 
     # The first pass (i = 0) always replaces this placeholder "best" with p0's values.
     shapes = jax.eval_shape(evaluate, p0)
-    placeholder = (p0, *jax.tree.map(lambda x: jnp.zeros(x.shape, x.dtype), shapes))
+    placeholder = jax.tree.map(lambda x: jnp.zeros(x.shape, x.dtype), shapes)
     carry = (p0, placeholder, jnp.asarray(damping, float), jnp.asarray(0, jnp.int32))
     _, best, lam, accepted = jax.lax.fori_loop(0, iterations + 1, body, carry)
-    p, J, r, aux, ok, _ = best
-    return p, r, J, aux, ok, lam, accepted
+    return best.params, best.residual, best.jacobian, best.aux, best.ok, lam, accepted
 
 
 def _optimistix_levenberg_marquardt(residual, p0: Array, iterations, project):
@@ -713,3 +762,63 @@ def initial_pose(
         start_cost=costs,
         status=status,
     )
+
+
+def newton_estimate(
+    est: NewtonEstimator, s_measured: Array, valid: Array, estimate0: Array, use_pose=None
+) -> EstimatorRun:
+    """Zimmer's estimator `est` over one run of samples, started as `est.initial` says.
+
+    `s_measured` `(N,)` are the readings (cm) at `t_i = i / est.sample_rate`, `valid`
+    `(N,)` marks the usable ones, `estimate0` `(n,)` is the initial estimate.
+
+    The first window's samples give the initial pose (`initial_pose`); with
+    `initial="pose"` its fit starts the first window when it succeeded, otherwise (or
+    with `initial="estimate"`) `estimate0` does. Returns the on-line estimates
+    (`newton_run`) as an `EstimatorRun`, with the `NewtonRun` flags in `flags`,
+    `FAILED` in the neutral status, and the `NewtonDetails` in `details`. `use_pose`
+    (a bool, may be traced: both starts are computed and one is selected) overrides
+    `est.initial`.
+    """
+    num = s_measured.shape[0]
+    if num < est.window + 1:
+        raise InputError(
+            f"newton.window: {est.window / est.sample_rate} s is longer than the "
+            f"{(num - 1) / est.sample_rate} s of samples"
+        )
+    first = slice(0, est.window + 1)
+    guess = jnp.asarray(estimate0, dtype=float)
+    pose = initial_pose(
+        est,
+        s_measured[first],
+        valid[first],
+        starts=est.pose_starts,
+        iterations=est.pose_iterations,
+        u_guess=guess[1],
+    )
+    pose_ok = (pose.status & int(NewtonStatus.FAILED)) == 0
+    use_pose = est.initial == "pose" if use_pose is None else use_pose
+    start = jnp.where(use_pose & pose_ok, rest_state(est, pose.s, pose.u), guess)
+    run = newton_run(est, guess, s_measured, valid, start=start)
+    solves = num_windows(est, num) * (est.iterations + 1) + est.first_iterations - est.iterations
+    failed = (run.status & int(NewtonStatus.FAILED)) != 0
+    return EstimatorRun(
+        states=run.states,
+        status=jnp.where(failed, int(EstimatorStatus.FAILED), 0).astype(jnp.int32),
+        flags=jnp.asarray(run.status, jnp.int32),
+        num_steps=jnp.asarray(solves, jnp.int32),
+        details=NewtonDetails(status=run.status, pose=pose, window_cost=run.window_cost),
+    )
+
+
+class NewtonDetails(NamedTuple):
+    """The Newton estimator's own diagnostics of one run (`EstimatorRun.details`).
+
+    - `status`: the run's `NewtonStatus` flags (`NewtonRun.status`).
+    - `pose`: the `InitialPose` solved on the first window (for either `initial`).
+    - `window_cost`: `(K,)` RMS output error of each window, cm.
+    """
+
+    status: Array
+    pose: InitialPose
+    window_cost: Array

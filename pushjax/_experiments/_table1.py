@@ -1,0 +1,206 @@
+"""The paper's Table 1: its rows, its object and push, random trials, and the table.
+
+Jia and Erdmann (1998, Section 6) ran 30 random pushes per row: a 1 cm disk at 5 cm/s
+north, accelerating at a_F north for the first 0.5 s, pushing a 7-gon on edge 0 with
+support friction 0.3, in frictionless or rolling contact, observed by the GHO observer
+with rate λ from an initial estimate û₀; u₀ and û₀ uniform on the edge. Successes are
+trials whose estimate converged (|û - u| < 0.05 cm to the 1.5 s horizon).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Callable
+
+import jax
+import jax.numpy as jnp
+
+from .._errors import InputError
+from .._estimators._base import AbstractEstimator
+from .._estimators._newton import NewtonEstimator
+from .._model._paper import PAPER_HEPTAGON
+from .._model._push import Push
+from .._model._system import PushSystem
+from ._batch import run_trials
+from ._scoring import row_summary
+from ._trials import Trial, TrialConfig, TrialResult, make_trials
+
+__all__ = [
+    "PAPER_TABLE1",
+    "TABLE1_ESTIMATORS",
+    "Table1Row",
+    "table1",
+    "table1_config",
+    "table1_system",
+    "table1_trials",
+]
+
+
+@dataclasses.dataclass(frozen=True)
+class Table1Row:
+    """One row of the paper's Table 1 and the paper's result for it.
+
+    - `contact`: `"frictionless"` or `"rolling"`.
+    - `a_F`: the finger's acceleration north for the first 0.5 s, cm/s².
+    - `lam`: the GHO observer's rate λ, 1/s.
+    - `paper_successes`, `paper_tests`: converged trials out of tests in the paper.
+    - `paper_mean_time`: the paper's mean convergence time, s.
+    """
+
+    contact: str  # "frictionless" or "rolling"
+    a_F: float  # finger acceleration, cm/s², north, for the first 0.5 s
+    lam: float  # GHO λ
+    paper_successes: int
+    paper_mean_time: float  # s
+    paper_tests: int = 30
+
+
+#: The paper's Table 1 (Jia and Erdmann 1998, Section 6).
+PAPER_TABLE1 = (
+    Table1Row("frictionless", 0.0, 10.0, 29, 0.37),
+    Table1Row("frictionless", 10.0, 10.0, 26, 0.41),
+    Table1Row("rolling", 0.0, 10.0, 27, 0.22),
+    Table1Row("rolling", 0.0, 5.0, 25, 0.56),
+    Table1Row("rolling", 10.0, 10.0, 26, 0.25),
+    Table1Row("rolling", 10.0, 5.0, 23, 0.57),
+)
+
+#: Table 1's push: the disk starts at 5 cm/s north and accelerates north for 0.5 s.
+TABLE1_VELOCITY = (0.0, 5.0)
+TABLE1_ACCELERATION_TIME = 0.5
+#: u₀ and û₀ are drawn uniformly on the edge shrunk by this margin at each end (cm): on
+#: the 6 cm edge 0 of PAPER_HEPTAGON the initial error is then at most 4.5 cm.
+TABLE1_MARGIN = 0.75
+
+
+def table1_system(contact: str) -> PushSystem:
+    """PAPER_HEPTAGON pushed on edge 0 by a 1 cm disk, support friction 0.3; contact
+    friction 0 (frictionless) or inf (rolling only)."""
+    if contact not in ("frictionless", "rolling"):
+        raise InputError(f"contact: must be 'frictionless' or 'rolling', got {contact!r}")
+    mu_c = 0.0 if contact == "frictionless" else math.inf
+    return PushSystem(PAPER_HEPTAGON, edge=0, finger_radius=1.0, support_mu=0.3, contact_mu=mu_c)
+
+
+def table1_config(contact: str, **options) -> TrialConfig:
+    """The `TrialConfig` of Table 1's rows of one contact type.
+
+    `contact` is `"frictionless"` or `"rolling"` (`table1_system`); `options` are
+    `TrialConfig`'s keyword arguments (e.g. `inverse="damped"`, `sensor`, `rtol`).
+    """
+    return TrialConfig(table1_system(contact), contact=contact, **options)
+
+
+def _newton(config: TrialConfig) -> AbstractEstimator:
+    rate = float(config.sensor.rate) if config.sensor is not None else 2000.0
+    return NewtonEstimator(
+        config.system, Push([0.0, 0.0]), sample_rate=rate, contact=config.contact
+    )
+
+
+#: The estimators `table1` runs by name: each maps the row's GHO `TrialConfig` (the
+#: default estimator, with the requested inverse) to the estimator to run on the same
+#: trials. Add an entry to run another estimator by name.
+TABLE1_ESTIMATORS: dict[str, Callable[[TrialConfig], AbstractEstimator]] = {
+    "gho": lambda config: config.estimator,
+    "newton": _newton,
+}
+
+
+def table1_trials(config: TrialConfig, row: Table1Row, num_trials: int, key) -> Trial:
+    """`num_trials` random trials of `row`, drawn from the PRNG `key`, for `config`.
+
+    u₀ and û₀ (cm) are independent and uniform on the contact edge shrunk by
+    `TABLE1_MARGIN` at each end; the push is Table 1's (`TABLE1_VELOCITY`, then
+    `row.a_F` north for `TABLE1_ACCELERATION_TIME`); λ is `row.lam`; each trial gets its
+    own sensor-noise key. Returns a batched `Trial` (`make_trials`).
+    """
+    sys = config.system
+    k_u, k_hat, k_noise = jax.random.split(key, 3)
+    lo, hi = sys.u_lo + TABLE1_MARGIN, sys.u_hi - TABLE1_MARGIN
+    u0 = jax.random.uniform(k_u, (num_trials,), minval=lo, maxval=hi)
+    u_hat0 = jax.random.uniform(k_hat, (num_trials,), minval=lo, maxval=hi)
+    keys = jax.random.key_data(jax.random.split(k_noise, num_trials))
+    push = Push(TABLE1_VELOCITY, [[TABLE1_ACCELERATION_TIME, 0.0, row.a_F]])
+    pushes = jax.tree.map(lambda a: jnp.broadcast_to(a, (num_trials, *a.shape)), push)
+    return make_trials(config, pushes, u0, u_hat0, row.lam, keys)
+
+
+def table1(
+    num_trials: int = 30,
+    seed: int = 0,
+    *,
+    estimators=("gho",),
+    inverses=("plain",),
+    rows=PAPER_TABLE1,
+    contacts=("frictionless", "rolling"),
+    progress: Callable[[str, int, int], None] | None = None,
+    block: int | None = None,
+    **options,
+) -> tuple[list[dict], dict[tuple, TrialResult]]:
+    """Run Table 1: every row × estimator × inverse on the same trials per row.
+
+    **Arguments**
+
+    - `num_trials`: trials per row (the paper's 30); `seed`: the PRNG seed.
+    - `estimators`: names in `TABLE1_ESTIMATORS` (`"gho"`, `"newton"`).
+    - `inverses`: the GHO inverses to run (`"plain"`, `"damped"`); other estimators
+      run once.
+    - `rows`: the `Table1Row`s (default `PAPER_TABLE1`); `contacts` selects them by
+      contact type.
+    - `progress(label, done, total)`: called after each block of trials.
+    - `block`: trials vmapped together per device (`run_trials`).
+    - `options`: `TrialConfig`'s keyword arguments (e.g. `rtol`, `sensor`).
+
+    Trials of the same contact type (and estimator and inverse) run as one batch
+    (`run_trials`). Row `i`'s trials come from `fold_in(PRNGKey(seed), i)`, so every
+    estimator and inverse sees the same u₀, û₀ and noise.
+
+    **Returns** `(records, raw)`: the row records (`row_summary` plus the row's
+    settings and the paper's numbers), sorted by row, and the raw `TrialResult`s by
+    `(row index, estimator, inverse)`.
+    """
+    base = jax.random.PRNGKey(seed)
+    records, raw = [], {}
+    unknown = [e for e in estimators if e not in TABLE1_ESTIMATORS]
+    if unknown:
+        raise InputError(f"estimators: {unknown} are not among {sorted(TABLE1_ESTIMATORS)}")
+    for contact in contacts:
+        idx = [i for i, r in enumerate(rows) if r.contact == contact]
+        if not idx:
+            continue
+        for estimator in estimators:
+            for inverse in inverses if estimator == "gho" else ("plain",):
+                config = table1_config(contact, inverse=inverse, **options)
+                config = config.replace(estimator=TABLE1_ESTIMATORS[estimator](config))
+                parts = [
+                    table1_trials(config, rows[i], num_trials, jax.random.fold_in(base, i))
+                    for i in idx
+                ]
+                batch = jax.tree.map(lambda *a: jnp.concatenate(a), *parts)
+                label = f"{contact} {estimator}" + (f" {inverse}" if estimator == "gho" else "")
+                report = None if progress is None else (lambda d, t, lb=label: progress(lb, d, t))
+                result = run_trials(config, batch, block=block, progress=report)
+                for k, i in enumerate(idx):
+                    part = jax.tree.map(
+                        lambda a, k=k: a[k * num_trials : (k + 1) * num_trials], result
+                    )
+                    raw[(i, estimator, inverse)] = part
+                    row = rows[i]
+                    records.append(
+                        {
+                            "contact": row.contact,
+                            "a_F": row.a_F,
+                            "lambda": row.lam,
+                            "estimator": estimator,
+                            "inverse": inverse if estimator == "gho" else None,
+                            **row_summary(part, config.estimator.flag_names()),
+                            "paper_tests": row.paper_tests,
+                            "paper_successes": row.paper_successes,
+                            "paper_mean_time": row.paper_mean_time,
+                        }
+                    )
+    order = {(r.contact, r.a_F, r.lam): i for i, r in enumerate(rows)}
+    records.sort(key=lambda d: (order[(d["contact"], d["a_F"], d["lambda"])], d["estimator"]))
+    return records, raw

@@ -1,0 +1,126 @@
+r"""One trial of any estimator: the plant, the estimator's run on it, and the score.
+
+**Sampled measurements** (any `pushjax.AbstractEstimator`, and every estimator when
+`TrialConfig.sensor` is an `AngleSensor`). The plant is solved first and sampled at
+the sensor rate (2000 Hz, noise-free, when there is no sensor), the readings get
+noise and offset (`pushjax.plant_record`), and the estimator runs on them
+(`AbstractEstimator.estimate`).
+
+**Exact measurements with a continuous-time observer** (`TrialConfig.sensor is None`
+and a `pushjax.AbstractContinuousObserver`, e.g. the GHO observer). The plant and the
+observer are one diffrax ODE,
+$y = (x, \hat x, I_1, \dots, I_m, I_{\text{cone}})$: Tsit5, adaptive PID steps that
+land on the push's acceleration jumps, and a terminal event for the plant's validity,
+the estimate escaping the edge (`pushjax.ESCAPE_EDGES`) and the observer's own stop
+condition. The observer is driven by the plant's own $s(t)$. The integrals are the
+observer's diagnostics (`observer_field`) and the nominal cone's excess
+(`pushjax.plant_record`), measured without a sampling grid.
+
+The trial's outcome follows the convergence rule of `pushjax.trial_result`.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+
+from .._estimators._base import (
+    AbstractContinuousObserver,
+    EstimatorRun,
+    EstimatorStatus,
+    SolverSettings,
+    full_state,
+)
+from .._model._push import jump_times
+from ._plant import (
+    ESCAPE,
+    STOP,
+    PlantOutcome,
+    conditions,
+    cone_excess,
+    event,
+    finish,
+    plant_field,
+    plant_outcome,
+    plant_record,
+    solve,
+)
+from ._scoring import trial_result
+from ._trials import PlantRecord, Trial, TrialConfig, TrialResult
+
+__all__ = ["estimator_trial", "gho_trial"]
+
+
+def estimator_trial(config: TrialConfig, trial: Trial) -> TrialResult:
+    """Run one trial of `config.estimator` (pure and single-sample; see the module docs).
+
+    Vmap it over a batch of trials, or use `pushjax.run_trials`, which also shards.
+    """
+    estimator = config.estimator.for_trial(trial.push, trial.lam)
+    if config.sensor is None and isinstance(estimator, AbstractContinuousObserver):
+        return _joint_trial(config, estimator, trial)
+    record = plant_record(config, trial)
+    solver = SolverSettings(config.rtol, config.atol, config.max_steps)
+    run = estimator.estimate(record.t, record.s_measured, record.valid, trial.estimate0, solver)
+    return trial_result(config, record, run)
+
+
+def gho_trial(config: TrialConfig, trial: Trial) -> TrialResult:
+    """Run one trial of the GHO observer of `config` (`estimator_trial`, by its old name).
+
+    `config.estimator` is the GHO observer `TrialConfig` builds by default.
+    """
+    return estimator_trial(config, trial)
+
+
+def _joint_trial(config: TrialConfig, obs: AbstractContinuousObserver, trial: Trial) -> TrialResult:
+    """Plant and continuous-time observer as one ODE, driven by the exact `s(t)`."""
+    n = config.order
+    m = obs.num_diagnostics
+    push = trial.push
+
+    def rhs(t, y, args):
+        x, x_hat = y[:n], y[n : 2 * n]
+        dx, force = plant_field(config, push, t, x)
+        dx_hat, diagnostics = obs.observer_field(t, x_hat, x[0])
+        return jnp.concatenate([dx, dx_hat, diagnostics, cone_excess(config, force)[None]])
+
+    def own_stop(y):
+        return obs.stop_condition(y[2 * n : 2 * n + m])
+
+    stop = None if obs.stop_condition(jnp.zeros(m)) is None else own_stop
+    ts = jnp.linspace(0.0, config.duration, config.num_saves)
+    y0 = jnp.concatenate([trial.state0, trial.estimate0, jnp.zeros(m + 1)])
+    # Steps land on the finger's acceleration jumps (the field is discontinuous there).
+    sol = solve(config, rhs, y0, ts, event(config, push, n, stop, escape=True), jump_times(push))
+    t_end, y_end, samples, valid, fired, ok = finish(config, sol, ts, n, 2 * n + m + 1)
+    which = jnp.argmax(conditions(config, push, n, t_end, y_end, stop, escape=True))
+    singular = fired & (which == STOP) if stop is not None else jnp.asarray(False)
+    escaped = fired & (which == ESCAPE)
+    stopped = singular | escaped
+    outcome = plant_outcome(
+        config, push, trial.state0, t_end, y_end[:n], fired & ~stopped, ok | stopped
+    )
+    outcome = jnp.where(
+        stopped & (outcome != PlantOutcome.INVALID_INITIAL), PlantOutcome.STOPPED, outcome
+    )
+    truth = jax.vmap(lambda t, x: full_state(config.system, push, t, x))(ts, samples[:, :n])
+    est = jax.vmap(lambda t, x: full_state(config.system, push, t, x))(ts, samples[:, n : 2 * n])
+    integrals = y_end[2 * n :]
+    status, flags = obs.run_flags(integrals[:m], singular)
+    extra = jnp.where(escaped, int(EstimatorStatus.ESCAPED), 0) | jnp.where(
+        outcome == PlantOutcome.FAILED, int(EstimatorStatus.FAILED), 0
+    )
+    record = PlantRecord(
+        t=ts,
+        states=truth,
+        s_measured=truth[:, 0],
+        valid=valid,
+        outcome=outcome,
+        end_time=t_end,
+        cone_broken=integrals[m] > 0,
+        num_steps=sol.stats["num_steps"],
+    )
+    steps = sol.stats["num_steps"]
+    run = EstimatorRun(states=est, status=status | extra, flags=flags | extra, num_steps=steps)
+    return trial_result(config, record, run)
