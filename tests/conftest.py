@@ -5,16 +5,39 @@
 `jax_numpy_rank_promotion="raise"` is *not* set: the package relies on implicit rank
 promotion (e.g. `ccw_vertices - c`, shapes `(n, 2)` and `(2,)`, in
 `pushjax._model._friction._g_and_h`), so under the strict setting `support_friction` raises.
+
+Hypothesis profiles (tests set `max_examples` and `deadline` themselves):
+
+- `ci`, selected when the `CI` environment variable is set (`.ci/run` runs with
+  `CI=true`): derandomized, so every run tries the same examples and a failure in CI
+  reproduces on any machine with the same command; no example database (a fresh
+  clone has none to replay).
+- `dev`, otherwise: random examples, with the local example database
+  (`.hypothesis/`) replaying any failure found before.
+
+`HYPOTHESIS_PROFILE=ci` (or `dev`) overrides the choice. Both print the
+`@reproduce_failure` blob of a failing example.
 """
+
+import os
 
 import jax
 import numpy as np
-from hypothesis import assume
+from hypothesis import assume, settings
 from hypothesis import strategies as st
 
 import pushjax
 
 assert jax.config.jax_enable_x64
+
+# Both from Hypothesis' "default": its own "ci" profile, loaded when it detects CI,
+# would otherwise be the parent of "dev" there.
+_DEFAULT = settings.get_profile("default")
+settings.register_profile("ci", parent=_DEFAULT, derandomize=True, database=None, print_blob=True)
+settings.register_profile("dev", parent=_DEFAULT, print_blob=True)
+settings.load_profile(
+    os.environ.get("HYPOTHESIS_PROFILE") or ("ci" if os.environ.get("CI") else "dev")
+)
 
 
 def polygon_reference(vertices):

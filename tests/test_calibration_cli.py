@@ -80,7 +80,10 @@ def test_calibrate_prints_the_json_and_writes_the_plot(recorded, capsys):
     summary = json.loads(capsys.readouterr().out)
     assert set(summary) >= {"offset", "rotation_deg", "gain", "stderr", "contacts", "loss"}
     assert json.loads((out / "calibration.json").read_text()) == summary
-    assert (out / "residuals.png").stat().st_size > 10_000
+    # The residual figure: a PNG of 10 x 6 in at the commands' 120 dpi.
+    png = (out / "residuals.png").read_bytes()
+    assert png[:8] == b"\x89PNG\r\n\x1a\n"
+    assert (int.from_bytes(png[16:20], "big"), int.from_bytes(png[20:24], "big")) == (1200, 720)
     se = summary["stderr"]
     assert np.all(np.abs(np.subtract(summary["offset"], [600, -400])) < 6 * np.array(se["offset"]))
     assert abs(summary["rotation_deg"] - 1.5) < 6 * se["rotation_deg"]
@@ -89,7 +92,13 @@ def test_calibrate_prints_the_json_and_writes_the_plot(recorded, capsys):
         np.abs(np.subtract(summary["contacts"], cases.true_contacts()))
         < 6 * np.array(se["contacts"])
     )
-    assert summary["loss"] < 0.1 * summary["initial_loss"]
+    # At the optimum the residuals are the noise: with n readings and p fitted
+    # parameters the d.o.f.-corrected noise estimate has standard error
+    # NOISE / sqrt(2 (n - p)).
+    n = 2 * sum(pushjax.read_recording(path).num_samples for path in paths)
+    p = 5 + len(paths)  # offset (2), rotation, gain (2); one u0 per recording
+    assert abs(summary["noise"] - cases.NOISE) < 6 * cases.NOISE / math.sqrt(2 * (n - p))
+    assert summary["loss"] < summary["initial_loss"]
     assert summary["outcomes"] == ["completed"] * 3
 
 

@@ -1,11 +1,17 @@
-"""Every notebook in `notebooks/` runs top to bottom without an error (nbclient).
+"""Every notebook in `notebooks/` runs top to bottom without an error (nbclient), and
+shows each of its figures inline, once.
 
 Parametrised over `notebooks/*.ipynb`, so new notebooks are picked up. Each runs in a
 fresh `python3` kernel with `notebooks/` as its working directory; a cell that raises
-fails the test with the cell's traceback. Marked slow (each kernel compiles its own
-simulations), but part of the default run.
+fails the test with the cell's traceback. The kernel gets the environment without
+`MPLBACKEND` (CI sets it to Agg), as in a Jupyter session, so matplotlib uses the
+kernel's inline backend: a library that selected a backend itself would lose the
+figures, and a cell that also returned its Figure would show it twice. Marked slow
+(each kernel compiles its own simulations), but part of the default run.
 """
 
+import os
+import re
 from pathlib import Path
 
 import nbformat
@@ -14,6 +20,12 @@ from nbclient import NotebookClient
 
 NOTEBOOKS = sorted((Path(__file__).parent.parent / "notebooks").glob("*.ipynb"))
 TIMEOUT_S = 900  # per cell
+#: A call that makes one new figure: a `pushjax.plot_*` function or `plt.subplots`.
+FIGURE_CALL = re.compile(r"\bplot_\w+\(|\bplt\.subplots\(")
+
+
+def _images(cell) -> int:
+    return sum("image/png" in output.get("data", {}) for output in cell.outputs)
 
 
 @pytest.mark.slow
@@ -26,4 +38,9 @@ def test_notebook_runs(path):
         kernel_name="python3",
         resources={"metadata": {"path": str(path.parent)}},
     )
-    client.execute()  # raises CellExecutionError on the first failing cell
+    env = {k: v for k, v in os.environ.items() if k != "MPLBACKEND"}
+    client.execute(env=env)  # raises CellExecutionError on the first failing cell
+    for k, cell in enumerate(notebook.cells):
+        if cell.cell_type == "code":
+            figures = len(FIGURE_CALL.findall(cell.source))
+            assert _images(cell) == figures, f"cell {k}: {figures} figure(s) drawn"

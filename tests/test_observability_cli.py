@@ -66,7 +66,10 @@ def test_default_state_and_plot(scenario, tmp_path, capsys):
     assert "rank 6 of 6" in out
     # The scenario starts at ω = 0 with v_T = v_FT: the GHO map is singular there.
     assert "GHO map: rank 2 of 4" in out
-    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    # A PNG of the figure's 11 x 4.4 in at the commands' 120 dpi.
+    data = png.read_bytes()
+    assert data[:8] == b"\x89PNG\r\n\x1a\n"
+    assert (int.from_bytes(data[16:20], "big"), int.from_bytes(data[20:24], "big")) == (1320, 528)
 
 
 @pytest.mark.parametrize(

@@ -9,15 +9,17 @@ import textwrap
 
 import numpy as np
 import pytest
+from conftest import polygon_reference
 
 import pushjax
 from pushjax._cli import main
 from pushjax._cli._scenario import ScenarioError, load_scenario
 
+VERTICES = [[0, 0], [6, 0], [7, 2.5], [5.5, 5], [2.5, 5.5], [-0.5, 4], [-1, 1.5]]
 GOOD = textwrap.dedent(
-    """
+    f"""
     [object]
-    vertices = [[0, 0], [6, 0], [7, 2.5], [5.5, 5], [2.5, 5.5], [-0.5, 4], [-1, 1.5]]
+    vertices = {VERTICES}
     contact_edge = 0
     mass = 100.0
     [finger]
@@ -136,11 +138,18 @@ def test_simulate_command_writes_the_documented_csv(tmp_path):
     # Rolling contact: u + s is constant, and the mode column says rolling.
     np.testing.assert_allclose(body[:, 1] + body[:, 2], body[0, 1] + body[0, 2], atol=1e-9)
     assert set(body[:, 10].astype(int)) == {int(pushjax.Mode.ROLLING)}
-    # The finger moves north at 5 cm/s, accelerating at 10 cm/s^2: the object's
-    # centroid stays within the finger radius + polygon size of the finger centre.
-    t = body[:, 0]
-    y_finger = 5 * t + 5 * t**2
-    assert np.all(np.abs(body[:, 6] - y_finger) < 1 + 6)
+    # Contact geometry, independently of pushjax: the contact point is r from the
+    # finger centre along n, and the centroid is d further along n (d: its distance
+    # from the edge-0 line) and u along the edge, so |centroid - p_F| = sqrt((r + d)^2
+    # + u^2) exactly. The finger starts at the origin moving north at 5 cm/s, with
+    # 10 cm/s^2 for 0.5 s, then 10 cm/s.
+    t, u, centroid = body[:, 0], body[:, 2], body[:, 5:7]
+    y_finger = np.where(t <= 0.5, 5 * t + 5 * t**2, 3.75 + 10 * (t - 0.5))
+    _, c, _ = polygon_reference(VERTICES)
+    d = abs(c[1] - VERTICES[0][1])  # edge 0 runs along y = 0
+    distance = np.hypot(centroid[:, 0], centroid[:, 1] - y_finger)
+    # 1e-9: the CSV's 12 significant digits on lengths of a few cm.
+    np.testing.assert_allclose(distance, np.sqrt((1.0 + d) ** 2 + u**2), atol=1e-9)
 
 
 def test_cli_subprocess_help_and_error_without_traceback(tmp_path):

@@ -9,7 +9,9 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["calibration_summary", "plot_residuals", "register"]
+from ._main import CLIError
+
+__all__ = ["register"]
 
 
 def calibration_summary(result, sources=()) -> dict:
@@ -42,32 +44,11 @@ def calibration_summary(result, sources=()) -> dict:
     }
 
 
-def plot_residuals(result, recordings, path) -> None:
-    """Residuals (model − raw, dyn) of every recording, before and after calibration."""
-    from .._plotting._scene import plt  # pyplot on the Agg backend
-
-    fig, axes = plt.subplots(2, 2, figsize=(10, 6), sharex=True, sharey="row")
-    for row, (label, residuals) in enumerate(
-        [("before", result.initial_residuals), ("after", result.residuals)]
-    ):
-        for col, axis in enumerate("xy"):
-            ax = axes[row, col]
-            for rec, r in zip(recordings, residuals, strict=True):
-                ax.plot(rec.t, r[:, col], lw=0.6, alpha=0.7)
-            ax.set_title(f"raw_{axis} residual, {label} calibration")
-            ax.set_ylabel("model − raw (dyn)")
-            ax.grid(alpha=0.3)
-    for ax in axes[1]:
-        ax.set_xlabel("t (s)")
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-
-
 def _run(args) -> int:
-    from .._calibration._calibrate import CALIBRATION_PARAMETERS, calibrate
-    from .._sensing._recording import read_recording
-    from ._main import CLIError
+    from .._calibration import CALIBRATION_PARAMETERS, calibrate
+    from .._plotting import plot_calibration_residuals
+    from .._sensing import read_recording
+    from ._output import save_figure
     from ._scenario import load_scenario
 
     fit = tuple(name.strip() for name in args.fit.split(",") if name.strip())
@@ -104,7 +85,7 @@ def _run(args) -> int:
         out = Path(args.out)
         out.mkdir(parents=True, exist_ok=True)
         (out / "calibration.json").write_text(json.dumps(summary, indent=2) + "\n")
-        plot_residuals(result, recordings, out / "residuals.png")
+        save_figure(plot_calibration_residuals(result, recordings), out / "residuals.png")
     if args.json:
         print(json.dumps(summary, indent=2))
     else:

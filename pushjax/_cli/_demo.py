@@ -12,12 +12,10 @@ __all__ = ["register"]
 
 
 def _run(args) -> int:
-    from .._model._initial_state import initial_state
-    from .._model._paper import PAPER_HEPTAGON
-    from .._model._push import Push
-    from .._model._system import PushSystem
-    from .._plotting._scene import plot_push
-    from .._simulation._simulate import simulate
+    from .._model import PAPER_HEPTAGON, Push, PushSystem, initial_state
+    from .._plotting import plot_push
+    from .._simulation import simulate
+    from ._output import save_figure
     from ._simulate import summarise, write_trajectory_csv
 
     out = Path(args.out)
@@ -37,13 +35,8 @@ def _run(args) -> int:
         results[name] = summary
         with open(out / f"demo_{name}.csv", "w", newline="") as f:
             write_trajectory_csv(traj, f)
-        plot_push(
-            system,
-            push,
-            traj,
-            out / f"demo_{name}.png",
-            title=f"{name} contact: {summary['outcome']} at t = {summary['end_time']:.3g} s",
-        )
+        title = f"{name} contact: {summary['outcome']} at t = {summary['end_time']:.3g} s"
+        save_figure(plot_push(system, push, traj, title=title), out / f"demo_{name}.png")
         print(
             f"[demo] {name:12s} {summary['outcome']:10s} end t = {summary['end_time']:.3f} s  "
             f"switches = {summary['num_switches']}  ({elapsed:.1f} s wall)",

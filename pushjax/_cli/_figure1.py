@@ -12,13 +12,15 @@ __all__ = ["register"]
 
 
 def _run(args) -> int:
-    from .._estimators._gho import GHOStatus
-    from .._experiments._experiments import TrialOutcome, figure1_trial
-    from .._plotting._figures import plot_figure1, plot_figure4, save_scene_gif
+    from .._estimators import GHOStatus
+    from .._experiments import TrialOutcome, figure1_trial
+    from .._plotting import plot_figure1, plot_figure4, save_scene_gif
+    from ._output import save_figure
 
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     start = time.perf_counter()
+
     def started():
         print("[figure1] running the trial (compiling first) ...", file=sys.stderr)
 
@@ -43,7 +45,7 @@ def _run(args) -> int:
         "initial_error": float(abs(result.u_hat[0] - result.u[0])),
         "duration": args.duration,
         "outcome": outcome,
-        "observer_status": GHOStatus(int(result.observer_status)).label,
+        "observer_status": GHOStatus(int(result.flags)).label,
         "convergence_time": conv if math.isfinite(conv) else None,
         "final_error": float(result.final_error),
         "end_time": float(result.end_time),
@@ -52,8 +54,8 @@ def _run(args) -> int:
         f"{args.contact}, λ = {args.lam:g}, initial error {summary['initial_error']:.2f} cm: "
         f"{outcome}" + (f" at {conv:.2f} s" if math.isfinite(conv) else "")
     )
-    plot_figure1(config.system, push, result, out / "figure1.png", title=caption)
-    plot_figure4(result, out / "figure4.png", title=caption)
+    save_figure(plot_figure1(config.system, push, result, title=caption), out / "figure1.png")
+    save_figure(plot_figure4(result, title=caption), out / "figure4.png")
     files = ["figure1.png", "figure4.png"]
     if args.gif:
         save_scene_gif(config.system, push, result, out / "figure1.gif")

@@ -1,9 +1,14 @@
 """The `pushjax` command line.
 
 Each command lives in its own module with a `register(subparsers)` function that adds
-its sub-parser and sets `run=callable(args) -> int`. Errors a user can fix (a bad
-scenario or recording, a bad option) print one line, `pushjax: error: ...`, on
-stderr and exit with code 2, without a traceback.
+its sub-parser and sets `run=callable(args) -> int`.
+
+Errors a user can fix raise `pushjax.InputError` (a bad scenario, recording, option
+or value; `ScenarioError`, `RecordingError` and `CLIError` are subclasses), or
+`OSError` for a file that cannot be read or written. They print one line,
+`pushjax: error: ...`, on stderr and exit with code 2, without a traceback. Any other
+exception is a bug: it propagates with its traceback. `--debug` (before or after the
+command) prints the traceback of an input error too.
 """
 
 from __future__ import annotations
@@ -11,6 +16,9 @@ from __future__ import annotations
 import argparse
 import importlib
 import sys
+import traceback
+
+from .._errors import InputError
 
 __all__ = ["CLIError", "main"]
 
@@ -26,11 +34,23 @@ COMMANDS = [
 ]
 
 
-class CLIError(Exception):
-    """A user error; its message is printed as one line and the exit code is 2."""
+class CLIError(InputError):
+    """A bad command line (an option or its value); printed as one line, exit code 2."""
 
 
 class _Parser(argparse.ArgumentParser):
+    """`argparse` with one-line errors (`CLIError`) and a `--debug` flag on every parser."""
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        # SUPPRESS: a sub-parser's default must not overwrite a `--debug` given earlier.
+        self.add_argument(
+            "--debug",
+            action="store_true",
+            default=argparse.SUPPRESS,
+            help="show the full traceback of an error",
+        )
+
     def error(self, message):  # one line, exit 2, as for every other user error
         raise CLIError(f"{self.prog}: {message}")
 
@@ -49,9 +69,19 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def main(argv: list[str] | None = None) -> int:
-    from ._scenario import ScenarioError
+def _wants_debug(argv: list[str]) -> bool:
+    """`--debug` among the options, read before parsing so that it covers parse errors."""
+    options = argv[: argv.index("--")] if "--" in argv else argv
+    return "--debug" in options
 
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the command line `argv` (default `sys.argv[1:]`); returns the exit code.
+
+    0 on success, 2 on an input error (one line on stderr), 130 on Ctrl-C. Any other
+    exception propagates.
+    """
+    argv = sys.argv[1:] if argv is None else list(argv)
     try:
         parser = build_parser()
         args = parser.parse_args(argv)
@@ -59,7 +89,9 @@ def main(argv: list[str] | None = None) -> int:
             parser.print_help()
             return 2
         return int(args.run(args) or 0)
-    except (CLIError, ScenarioError, ValueError, OSError) as e:
+    except (InputError, OSError) as e:
+        if _wants_debug(argv):
+            traceback.print_exc()
         message = " ".join(str(e).split())
         if not message.startswith("pushjax"):
             message = f"pushjax: error: {message}"

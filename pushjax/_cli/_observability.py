@@ -18,6 +18,8 @@ import math
 
 import numpy as np
 
+from ._main import CLIError
+
 __all__ = ["register"]
 
 _STATE_NAMES = ("s", "u", "omega", "v_T")
@@ -28,7 +30,7 @@ _AUTO_ORDERS = (3, 4)
 def _parse_state(text: str) -> list[float]:
     parts = [p.strip() for p in text.split(",")]
     if len(parts) != 4:
-        raise ValueError(
+        raise CLIError(
             f"--state: expected 4 comma-separated numbers s,u,omega,v_T, got {len(parts)} "
             f"in {text!r}"
         )
@@ -37,9 +39,9 @@ def _parse_state(text: str) -> list[float]:
         try:
             value = float(part)
         except ValueError:
-            raise ValueError(f"--state: {name} must be a number, got {part!r}") from None
+            raise CLIError(f"--state: {name} must be a number, got {part!r}") from None
         if not math.isfinite(value):
-            raise ValueError(f"--state: {name} must be finite, got {part!r}")
+            raise CLIError(f"--state: {name} must be finite, got {part!r}")
         values.append(value)
     return values
 
@@ -50,9 +52,9 @@ def _parse_order(text: str):
     try:
         order = int(text)
     except ValueError:
-        raise ValueError(f'--order: must be "auto" or an integer 1..6, got {text!r}') from None
+        raise CLIError(f'--order: must be "auto" or an integer 1..6, got {text!r}') from None
     if not 1 <= order <= 6:
-        raise ValueError(f"--order: must be in 1..6, got {order}")
+        raise CLIError(f"--order: must be in 1..6, got {order}")
     return order
 
 
@@ -62,9 +64,7 @@ def _jitted(name: str):
     (tests, notebooks) compile once per system structure and order."""
     import equinox as eqx
 
-    from .._observability._codistribution import observability_report
-    from .._observability._gho_map import gho_conditioning
-    from .._observability._map import observability_map
+    from .._observability import gho_conditioning, observability_map, observability_report
 
     fns = {
         "report": observability_report,
@@ -86,22 +86,23 @@ def _floats(a) -> list:
 def _run(args) -> int:
     import jax.numpy as jnp
 
-    from .._model._dynamics import contact_frame
-    from .._plotting._observability import plot_observability_map
-    from .._observability._systems import frictionless_contact_system
+    from .._model import contact_frame
+    from .._observability import frictionless_contact_system
+    from .._plotting import plot_observability_map
+    from ._output import save_figure
     from ._scenario import load_scenario
 
     order = _parse_order(args.order)
     if args.grid < 2:
-        raise ValueError(f"--grid: must be >= 2, got {args.grid}")
+        raise CLIError(f"--grid: must be >= 2, got {args.grid}")
     if args.omega_max is not None and not (math.isfinite(args.omega_max) and args.omega_max > 0):
-        raise ValueError(f"--omega-max: must be finite and > 0, got {args.omega_max}")
+        raise CLIError(f"--omega-max: must be finite and > 0, got {args.omega_max}")
     scenario = load_scenario(args.scenario)
     system = scenario.system
     state4 = _parse_state(args.state) if args.state else [float(v) for v in scenario.state0]
     lo, hi = float(system.u_lo), float(system.u_hi)
     if not lo <= state4[1] <= hi:
-        raise ValueError(
+        raise CLIError(
             f"--state: u = {state4[1]} is not on contact edge {int(system.edge)} "
             f"(u must be in [{lo:.6g}, {hi:.6g}])"
         )
@@ -157,9 +158,8 @@ def _run(args) -> int:
         u_grid = np.linspace(lo, hi, args.grid)
         w_grid = np.linspace(-omega_max, omega_max, args.grid)
         omap = _jitted("map")(model, x, u_grid, w_grid, used)
-        plot_observability_map(
+        fig = plot_observability_map(
             omap,
-            args.plot,
             base_state=np.asarray(x),
             title=(
                 f"{scenario.source}: s = {state4[0]:.3g} cm, v_T = {state4[3]:.3g} cm/s, "
@@ -167,6 +167,7 @@ def _run(args) -> int:
                 f"order {used}, {args.drift} drift"
             ),
         )
+        save_figure(fig, args.plot)
         summary["plot"] = str(args.plot)
     if args.json:
         print(json.dumps(summary, indent=2))
@@ -213,7 +214,7 @@ def register(subparsers) -> None:
         "--drift",
         choices=("corrected", "printed"),
         default="corrected",
-        help="drift field: corrected (default, MODEL.md erratum) or the paper's (9) as printed",
+        help="drift field: corrected (default; the erratum in docs/model.md) or the paper's (9)",
     )
     p.add_argument("--json", action="store_true", help="print the report as JSON")
     p.add_argument("--plot", metavar="OUT.png", help="draw log10 condition numbers over (u, omega)")

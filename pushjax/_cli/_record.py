@@ -6,12 +6,13 @@ import json
 import math
 import sys
 
-__all__ = ["parse_pair", "register"]
+from ._main import CLIError
+
+__all__ = ["register"]
 
 
 def parse_pair(text: str, option: str) -> tuple[float, float]:
     """`"x,y"` → `(x, y)`, finite; a `CLIError` naming `option` otherwise."""
-    from ._main import CLIError
 
     parts = text.split(",")
     try:
@@ -26,10 +27,9 @@ def parse_pair(text: str, option: str) -> tuple[float, float]:
 def _run(args) -> int:
     import jax
 
-    from .._calibration._calibrate import synthetic_recording
-    from .._model._initial_state import initial_state
-    from .._sensing._force_sensor import ForceSensor
-    from .._sensing._recording import write_recording
+    from .._calibration import synthetic_recording
+    from .._model import initial_state
+    from .._sensing import ForceSensor, write_recording
     from ._scenario import load_scenario
 
     scenario = load_scenario(args.scenario)

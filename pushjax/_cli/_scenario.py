@@ -35,16 +35,15 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from .._model._initial_state import initial_state
-from .._model._push import Push
-from .._model._system import PushSystem
+from .._errors import InputError
+from .._model import Push, PushSystem, initial_state
 from .._types import Array
 
-__all__ = ["Scenario", "ScenarioError", "load_scenario", "parse_scenario"]
+__all__ = ["ScenarioError", "load_scenario"]
 
 
-class ScenarioError(ValueError):
-    """An invalid scenario file; the message is one line, naming the key."""
+class ScenarioError(InputError):
+    """An invalid scenario file; the message is one line, naming the file and the key."""
 
 
 _SCHEMA: dict[str, dict[str, bool]] = {  # section -> key -> required
@@ -124,10 +123,8 @@ def parse_scenario(data: dict[str, Any], source: str = "<scenario>") -> Scenario
     """Validate a scenario already parsed into a dict (see the module docstring)."""
     try:
         return _parse(data)
-    except ScenarioError as e:
-        raise ScenarioError(f"{source}: {e}") from None
-    except ValueError as e:  # from the constructors, which name their key
-        raise ScenarioError(f"{source}: {e}") from None
+    except InputError as e:  # ours, or the constructors', which name their key
+        raise ScenarioError(f"{source}: {e}") from e
 
 
 def _parse(data: dict[str, Any]) -> Scenario:

@@ -9,9 +9,10 @@ import sys
 
 import numpy as np
 
-from .._simulation._simulate import TRAJECTORY_COLUMNS, Outcome, Trajectory
+from .._simulation import TRAJECTORY_COLUMNS, Outcome, Trajectory
+from ._main import CLIError
 
-__all__ = ["register", "trajectory_rows", "write_trajectory_csv", "summarise"]
+__all__ = ["register", "summarise", "write_trajectory_csv"]
 
 
 def trajectory_rows(traj: Trajectory) -> list[list]:
@@ -49,12 +50,12 @@ def summarise(traj: Trajectory) -> dict:
 
 
 def _run(args) -> int:
-    from .._simulation._simulate import simulate
+    from .._simulation import simulate
     from ._scenario import load_scenario
 
     scenario = load_scenario(args.scenario)
     if args.samples < 2:
-        raise ValueError(f"--samples: must be >= 2, got {args.samples}")
+        raise CLIError(f"--samples: must be >= 2, got {args.samples}")
     traj = simulate(
         scenario.system,
         scenario.push,

@@ -10,11 +10,13 @@ import sys
 import time
 from pathlib import Path
 
-__all__ = ["CHOICES", "format_table", "register", "run_table1"]
+from ._main import CLIError
+
+__all__ = ["register"]
 
 #: Every choice the paper leaves open, as printed with the table and written to JSON.
 CHOICES = {
-    "polygon": "PAPER_HEPTAGON (pushjax._cmd_demo), contact edge 0 (6 cm long)",
+    "polygon": "pushjax.PAPER_HEPTAGON, contact edge 0 (6 cm long)",
     "finger": "disk of radius 1 cm; support friction mu = 0.3, g = 981 cm/s^2",
     "contact_friction": "frictionless rows: mu_c = 0; rolling rows: mu_c = inf (rolling only)",
     "push": "v_F(0) = 5 cm/s north; a_F north for 0.5 s, then 0",
@@ -96,7 +98,7 @@ def _configure_devices(requested) -> None:
         jax.config.update("jax_num_cpu_devices", int(count))
     except RuntimeError:
         if requested is not None:
-            raise ValueError(
+            raise CLIError(
                 "--devices: JAX is already running in this process; set "
                 "XLA_FLAGS=--xla_force_host_platform_device_count=N instead"
             ) from None
@@ -105,20 +107,20 @@ def _configure_devices(requested) -> None:
 def run_table1(args) -> dict:
     """Run the table for parsed `args`; returns the JSON document."""
     if args.trials < 1:
-        raise ValueError(f"--trials: must be >= 1, got {args.trials}")
+        raise CLIError(f"--trials: must be >= 1, got {args.trials}")
     for name in ("rtol", "atol", "tolerance", "cone_mu", "rate"):
         value = getattr(args, name)
         if not (math.isfinite(value) and value > 0):
-            raise ValueError(f"--{name.replace('_', '-')}: must be a number > 0, got {value}")
+            raise CLIError(f"--{name.replace('_', '-')}: must be a number > 0, got {value}")
     if args.noise is not None and not (math.isfinite(args.noise) and args.noise >= 0):
-        raise ValueError(f"--noise: must be a number of degrees >= 0, got {args.noise}")
+        raise CLIError(f"--noise: must be a number of degrees >= 0, got {args.noise}")
     if args.block is not None and args.block < 1:
-        raise ValueError(f"--block: must be >= 1, got {args.block}")
+        raise CLIError(f"--block: must be >= 1, got {args.block}")
     _configure_devices(args.devices)
     import jax
 
-    from .._experiments._experiments import table1
-    from .._sensing._angle_sensor import AngleSensor
+    from .._experiments import table1
+    from .._sensing import AngleSensor
 
     estimators = ("gho", "newton") if args.estimator == "both" else (args.estimator,)
     inverses = ("plain", "damped") if args.inverse == "both" else (args.inverse,)
@@ -189,9 +191,10 @@ def _run(args) -> int:
         out.mkdir(parents=True, exist_ok=True)
         _write_csv(doc["rows"], out / "table1.csv")
         (out / "table1.json").write_text(json.dumps(doc, indent=2))
-        from .._plotting._figures import plot_table1
+        from .._plotting import plot_table1
+        from ._output import save_figure
 
-        plot_table1(doc["rows"], out / "table1.png")
+        save_figure(plot_table1(doc["rows"]), out / "table1.png")
         print(f"[table1] wrote {out}/table1.csv, table1.json, table1.png", file=sys.stderr)
     return 0
 
@@ -217,7 +220,7 @@ def register(subparsers) -> None:
         "--estimator",
         choices=("gho", "newton", "both"),
         default="gho",
-        help="gho (default), newton (Zimmer-style, pushjax._newton) or both",
+        help="gho (default), newton (Zimmer-style, pushjax.NewtonEstimator) or both",
     )
     p.add_argument(
         "--inverse",
