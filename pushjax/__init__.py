@@ -33,6 +33,7 @@ from ._model import world_vertices as world_vertices
 from ._simulation import TRAJECTORY_COLUMNS as TRAJECTORY_COLUMNS
 from ._simulation import Outcome as Outcome
 from ._simulation import Trajectory as Trajectory
+from ._simulation import held_sample as held_sample
 from ._simulation import simulate as simulate
 from ._simulation import stack as stack
 
@@ -69,15 +70,22 @@ from ._plotting import plot_observability_map as plot_observability_map
 # isort: split
 
 # Observers (GHO, Zimmer-style Newton), the angle sensor, the paper's experiments.
+from ._estimators import ESCAPE_EDGES as ESCAPE_EDGES
+from ._estimators import AbstractContinuousObserver as AbstractContinuousObserver
+from ._estimators import AbstractEstimator as AbstractEstimator
+from ._estimators import EstimatorRun as EstimatorRun
+from ._estimators import EstimatorStatus as EstimatorStatus
 from ._estimators import GHOCorrection as GHOCorrection
 from ._estimators import GHOObserver as GHOObserver
 from ._estimators import GHOState as GHOState
 from ._estimators import GHOStatus as GHOStatus
 from ._estimators import InitialPose as InitialPose
+from ._estimators import NewtonDetails as NewtonDetails
 from ._estimators import NewtonEstimator as NewtonEstimator
 from ._estimators import NewtonRun as NewtonRun
 from ._estimators import NewtonState as NewtonState
 from ._estimators import NewtonStatus as NewtonStatus
+from ._estimators import SolverSettings as SolverSettings
 from ._estimators import gho_correction as gho_correction
 from ._estimators import gho_gain as gho_gain
 from ._estimators import gho_gain_matrix as gho_gain_matrix
@@ -85,6 +93,7 @@ from ._estimators import gho_init as gho_init
 from ._estimators import gho_step as gho_step
 from ._estimators import gho_vector_field as gho_vector_field
 from ._estimators import initial_pose as initial_pose
+from ._estimators import newton_estimate as newton_estimate
 from ._estimators import newton_init as newton_init
 from ._estimators import newton_run as newton_run
 from ._estimators import newton_step as newton_step
@@ -93,15 +102,16 @@ from ._estimators import observer_map_jacobian as observer_map_jacobian
 from ._estimators import perceived_pose as perceived_pose
 from ._estimators import shift_matrix as shift_matrix
 from ._estimators import window_residual as window_residual
-from ._experiments import ESCAPE_EDGES as ESCAPE_EDGES
 from ._experiments import PAPER_TABLE1 as PAPER_TABLE1
-from ._experiments import NewtonDetails as NewtonDetails
+from ._experiments import TABLE1_ESTIMATORS as TABLE1_ESTIMATORS
+from ._experiments import PlantOutcome as PlantOutcome
 from ._experiments import PlantRecord as PlantRecord
 from ._experiments import Table1Row as Table1Row
 from ._experiments import Trial as Trial
 from ._experiments import TrialConfig as TrialConfig
 from ._experiments import TrialOutcome as TrialOutcome
 from ._experiments import TrialResult as TrialResult
+from ._experiments import estimator_trial as estimator_trial
 from ._experiments import figure1_trial as figure1_trial
 from ._experiments import gho_trial as gho_trial
 from ._experiments import make_trials as make_trials
@@ -118,13 +128,14 @@ from ._experiments import trial_result as trial_result
 from ._model import FrictionJet as FrictionJet
 from ._model import friction_jet as friction_jet
 from ._model import support_friction_jet as support_friction_jet
+from ._plotting import draw_scene as draw_scene
 from ._plotting import plot_figure1 as plot_figure1
 from ._plotting import plot_figure4 as plot_figure4
+from ._plotting import plot_push as plot_push
 from ._plotting import plot_table1 as plot_table1
 from ._plotting import save_scene_gif as save_scene_gif
 from ._plotting import scene_poses as scene_poses
 from ._sensing import AngleSensor as AngleSensor
-from ._sensing import held_sample as held_sample
 from ._sensing import measure_angles as measure_angles
 from ._sensing import sample_times as sample_times
 
@@ -137,6 +148,8 @@ from ._calibration import LevenbergMarquardtState as LevenbergMarquardtState
 from ._calibration import calibrate as calibrate
 from ._calibration import levenberg_marquardt as levenberg_marquardt
 from ._calibration import synthetic_recording as synthetic_recording
+from ._errors import InputError as InputError
+from ._plotting import plot_calibration_residuals as plot_calibration_residuals
 from ._sensing import RECORDING_COLUMNS as RECORDING_COLUMNS
 from ._sensing import ForceSensor as ForceSensor
 from ._sensing import Recording as Recording

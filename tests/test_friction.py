@@ -1,6 +1,6 @@
 r"""Support friction against independent quadratures of its definition.
 
-The definition (MODEL.md, the paper's Γ), per unit mass, with q relative to the centroid:
+The definition (docs/model.md, the paper's Γ), per unit mass, with q relative to the centroid:
 
     F = -(μ g / A) ∫_B v̂_q dA,   τ = -(μ g / A) ∫_B q × v̂_q dA,   v_q = v + ω J q.
 
@@ -18,7 +18,7 @@ References, chosen per regime because each is accurate only in its own:
   analytic on the polygon there.
 - The translation limit ω = 0 exactly: ∫ v̂ dA = A v/|v| and zero torque.
 - For |c| ≫ R, the expansion of the torque in ε = ω/|v|: first order
-  τ ≈ -(μ g/A) ε ∫ (q·v̂)² dA (MODEL.md's formula; the projection on v̂, not on v̂⊥, is
+  τ ≈ -(μ g/A) ε ∫ (q·v̂)² dA (docs/model.md's formula; the projection on v̂, not on v̂⊥, is
   checked below), plus the second-order third-moment term.
 
 Errors are relative to the reference, with a floor of 1e-3 of the natural scale (μ g for
@@ -488,7 +488,7 @@ def test_gradients_exactly_at_zero_omega(heptagon_friction):
 
 
 def test_small_omega_torque_slope_uses_velocity_projection():
-    """MODEL.md's slope uses (q·v̂)², not (q·v̂⊥)²: distinguishable on a 4×1 rectangle."""
+    """docs/model.md's slope uses (q·v̂)², not (q·v̂⊥)²: distinguishable on a 4×1 rectangle."""
     a, b = 4.0, 1.0
     d = _derivatives(pushjax.Polygon([[0, 0], [a, 0], [a, b], [0, b]]))
     speed = 2.0  # v̂ along the long side

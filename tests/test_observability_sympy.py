@@ -1,9 +1,9 @@
-"""The frictionless (μ = 0) 6-state system built in sympy from MODEL.md's equations.
+"""The frictionless (μ = 0) 6-state system built in sympy from docs/model.md's equations.
 
 Its Lie derivatives and observability codistribution, up to words of length 3 over
 (f, g_T, g_N), must equal pushjax's `jax.jacfwd` ones to 1e-10 at random states, for
 the corrected drift and the paper's printed one. The sympy model is typed here from
-MODEL.md ("Frictionless contact", "Observability"), with ρ² from the independent
+docs/model.md ("Frictionless contact", "Observability"), with ρ² from the independent
 polygon reference in `conftest.py` and d from the edge's line equation, so it shares
 nothing with pushjax's code.
 """
@@ -34,7 +34,7 @@ def sympy_system(r, d, rho, drift):
     """State, fields (f, g_T, g_N) and outputs of the paper's system, in sympy."""
     s, u, w, vT, vFT, vFN = x = sp.symbols("s u omega v_T v_FT v_FN", real=True)
     D = u**2 + rho**2
-    # MODEL.md: K = a_Fn - 2ω(v_T - v_FT) + (r + d)ω², a_Fn = -a_FN, v_Fn = -v_FN.
+    # docs/model.md: K = a_Fn - 2ω(v_T - v_FT) + (r + d)ω², a_Fn = -a_FN, v_Fn = -v_FN.
     K0 = -2 * w * (vT - vFT) + (r + d) * w**2
     finger = [w * vFN, -w * vFT] if drift == "corrected" else [0, 0]
     f = sp.Matrix([r * w, vT - vFT - (r + d) * w, u * K0 / D, w * (u * w + vFN), *finger])

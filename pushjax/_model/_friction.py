@@ -1,4 +1,5 @@
-r"""Support friction of a planar polygon sliding on a table (the paper's Γ, MODEL.md).
+r"""Support friction of a planar polygon sliding on a table (the paper's Γ; docs: Model,
+"Support friction").
 
 With uniform pressure and Coulomb friction of coefficient $\mu$, the force and torque
 about the centroid, per unit mass (cm/s² and cm²/s²), are
@@ -15,7 +16,7 @@ Three forms are used, each where it is accurate to float64 round-off:
    $\int \hat v\,dA = \operatorname{sign}(\omega)\,J\,G(c)$ and
    $\int q\times\hat v\,dA = \operatorname{sign}(\omega)\,(H(c) + c\cdot G(c))$ with
    $G(c) = \int (q-c)/|q-c|\,dA$ and $H(c) = \int |q-c|\,dA$ evaluated exactly on a fan
-   of signed triangles $(c, V_i, V_{i+1})$ (MODEL.md gives the edge terms).
+   of signed triangles $(c, V_i, V_{i+1})$ (the Model page gives the edge terms).
 2. **Far field** ($|c| > K R$, $R$ the circumradius). There $H + c\cdot G$ cancels
    catastrophically (relative error $\sim 10^{-16}(|c|/R)^2$), but $\hat v_q$ is
    analytic on the polygon, so a collapsed Gauss–Legendre rule on the centroid fan,
@@ -160,7 +161,7 @@ def support_friction(
     **Returns** `(force, torque)`: `force` `(2,)` in cm/s² and `torque` about the
     centroid in cm²/s², both per unit mass:
     $F = -(\mu g/A)\int_B \hat v_q\,dA$, $\tau = -(\mu g/A)\int_B q\times\hat v_q\,dA$
-    (the paper's Γ, MODEL.md "Support friction").
+    (the paper's Γ; docs: Model, "Support friction").
 
     Exact closed form when the instantaneous centre $c = Jv/\omega$ is within
     `FAR_FIELD_RATIO` circumradii of the centroid, a high-order fan quadrature of the

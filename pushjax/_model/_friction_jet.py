@@ -125,9 +125,20 @@ def _far_jet(polygon: Polygon, velocity: Array, omega: Array):
 def support_friction_jet(polygon: Polygon, velocity, omega, mu, gravity=981.0):
     r"""`pushjax.support_friction` and its first two derivatives, body frame.
 
-    Returns `(value, jacobian, hessian)` of `y = (v_x, v_y, ω) -> (F_x, F_y, τ)`, shapes
-    `(3,)`, `(3, 3)`, `(3, 3, 3)` (`hessian[o, j, k]` $= \partial^2 F_o/\partial y_j\partial y_k$),
-    per unit mass (cm/s², cm²/s²). Same branches and guards as `support_friction`.
+    **Arguments** (as `support_friction`, body frame of the polygon):
+
+    - `polygon`: the `pushjax.Polygon`.
+    - `velocity`: `(2,)` centroid velocity, cm/s.
+    - `omega`: angular velocity, rad/s (counter-clockwise positive).
+    - `mu`: support friction coefficient μ.
+    - `gravity`: g, cm/s² (default 981).
+
+    **Returns** `(value, jacobian, hessian)` of `y = (v_x, v_y, ω) -> (F_x, F_y, τ)`,
+    shapes `(3,)`, `(3, 3)`, `(3, 3, 3)`
+    (`hessian[o, j, k]` $= \partial^2 F_o/\partial y_j\partial y_k$), per unit mass:
+    force in cm/s², torque in cm²/s², derivatives per unit of $y$ (cm/s or rad/s).
+    Same branches and guards as `support_friction` (exact, not approximate, at the
+    point), and zero at rest.
     """
     velocity = jnp.asarray(velocity, dtype=float)
     omega = jnp.asarray(omega, dtype=float)
@@ -156,7 +167,14 @@ class FrictionJet(NamedTuple):
     `centre` is $z_0 = (v_T, v_n, \omega)$; `value`, `jacobian` and `hessian` are
     $(F_T, F_n, \tau)$ and its first and second derivatives with respect to $z$ there.
     Call it with `contact_friction`'s signature, `jet(system, u, omega, v_T, v_n)`, to
-    pass it as the `friction=` argument of the vector fields in `pushjax._dynamics`.
+    pass it as the `friction=` argument of the vector fields
+    (`pushjax.sliding_vector_field` and the others); it returns $(F_T, F_n, \tau)$ of
+    the quadratic model (cm/s², cm²/s²).
+
+    - `centre`: `(3,)` $z_0 = (v_T, v_n, \omega)$ (cm/s, cm/s, rad/s).
+    - `value`: `(3,)` $(F_T, F_n, \tau)$ at $z_0$.
+    - `jacobian`: `(3, 3)`, $\partial(F_T, F_n, \tau)/\partial z$ at $z_0$.
+    - `hessian`: `(3, 3, 3)`, the second derivatives, `hessian[o, j, k]`.
     """
 
     centre: Array
@@ -173,6 +191,15 @@ class FrictionJet(NamedTuple):
 
 def friction_jet(system: PushSystem, v_T, v_n, omega) -> FrictionJet:
     r"""The `FrictionJet` of `pushjax.contact_friction` at $(v_T, v_n, \omega)$.
+
+    **Arguments**
+
+    - `system`: the `pushjax.PushSystem` (polygon, contact edge, μ, g).
+    - `v_T`, `v_n`: the centroid velocity along $T$ and $n$, cm/s.
+    - `omega`: angular velocity, rad/s.
+
+    **Returns** a `FrictionJet`: value, Jacobian and Hessian of $(F_T, F_n, \tau)$ in
+    $z = (v_T, v_n, \omega)$, exact at the point.
 
     Contact-frame maps (see `contact_friction`): body velocity
     $v_b = -v_T\,t_b + v_n\,n_b$, and $F_T = -F_b\cdot t_b$, $F_n = F_b\cdot n_b$.

@@ -1,12 +1,12 @@
-"""Geometry of the pushed polygon and the disk finger (MODEL.md, "Geometry and frames").
+"""Geometry of the pushed polygon and the disk finger (docs: Model, "Geometry and frames").
 
 Frames. The *body frame* of a polygon keeps the axes of the vertices as given and
 moves the origin to the centroid. Every quantity a `Polygon` stores is in that
 frame.
 
 Edges. Edge `k` always joins `vertices[k]` to `vertices[(k + 1) % n]` *in the order
-the user gave them*, whichever orientation that is. For each edge we store MODEL.md's
-quantities, which do not depend on the input orientation:
+the user gave them*, whichever orientation that is. For each edge we store the Model
+page's quantities, which do not depend on the input orientation:
 
 - `t_b`: the unit tangent pointing counter-clockwise around the polygon (so for a
   clockwise input it points from `vertices[k+1]` to `vertices[k]`);
@@ -23,6 +23,7 @@ import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 
+from .._errors import InputError
 from .._types import Array
 
 __all__ = ["Finger", "Polygon", "world_vertices"]
@@ -76,26 +77,26 @@ def validate_vertices(vertices, where: str = "vertices") -> np.ndarray:
     try:
         v = np.asarray(vertices, dtype=np.float64)
     except (TypeError, ValueError) as e:
-        raise ValueError(f"{where}: must be a list of [x, y] pairs of numbers ({e})") from None
+        raise InputError(f"{where}: must be a list of [x, y] pairs of numbers ({e})") from None
     if v.ndim != 2 or v.shape[1] != 2:
-        raise ValueError(f"{where}: must have shape (n, 2), got {v.shape}")
+        raise InputError(f"{where}: must have shape (n, 2), got {v.shape}")
     n = v.shape[0]
     if n < 3:
-        raise ValueError(f"{where}: a polygon needs at least 3 vertices, got {n}")
+        raise InputError(f"{where}: a polygon needs at least 3 vertices, got {n}")
     bad = np.flatnonzero(~np.isfinite(v).all(axis=1))
     if bad.size:
-        raise ValueError(f"{where}: vertex {bad[0]} is not finite: {v[bad[0]].tolist()}")
+        raise InputError(f"{where}: vertex {bad[0]} is not finite: {v[bad[0]].tolist()}")
     scale = float(np.max(np.abs(v - v.mean(axis=0)))) or 1.0
     tol = 1e-12
     for i in range(n):
         for j in range(i + 1, n):
             if np.linalg.norm(v[i] - v[j]) <= tol * scale:
-                raise ValueError(f"{where}: vertices {i} and {j} coincide at {v[i].tolist()}")
+                raise InputError(f"{where}: vertices {i} and {j} coincide at {v[i].tolist()}")
     for k in range(n):
         a, b, c = v[k - 1], v[k], v[(k + 1) % n]
         e1, e2 = b - a, c - b
         if abs(_cross(e1, e2)) <= 1e-10 * np.linalg.norm(e1) * np.linalg.norm(e2):
-            raise ValueError(
+            raise InputError(
                 f"{where}: vertex {k} is degenerate (collinear with vertices "
                 f"{(k - 1) % n} and {(k + 1) % n}); remove it"
             )
@@ -104,12 +105,12 @@ def validate_vertices(vertices, where: str = "vertices") -> np.ndarray:
             if j == i + 1 or (i == 0 and j == n - 1):
                 continue  # adjacent edges share a vertex; overlap is caught above
             if _segments_intersect(v[i], v[(i + 1) % n], v[j], v[(j + 1) % n], tol):
-                raise ValueError(
+                raise InputError(
                     f"{where}: edges {i} and {j} intersect; the polygon must be simple"
                 )
     area2 = float(np.sum(_cross(v, np.roll(v, -1, axis=0))))
     if abs(area2) <= 1e-12 * scale**2:
-        raise ValueError(f"{where}: the polygon has zero area")
+        raise InputError(f"{where}: the polygon has zero area")
     return v
 
 
@@ -119,6 +120,17 @@ class Polygon(eqx.Module):
     `Polygon(vertices)` accepts vertices in any frame and either orientation, and
     validates them once, outside `jit` (see `validate_vertices`). All stored fields
     are in the body frame (origin at the centroid, axes as given).
+
+    **Arguments**
+
+    - `vertices`: `(n, 2)` vertices in cm, `n >= 3`, in either orientation; edge `k`
+      joins `vertices[k]` to `vertices[(k + 1) % n]`.
+    - `where`: the name used in error messages (e.g. the scenario key
+      `"object.vertices"`).
+
+    Raises `pushjax.InputError` (a `ValueError`) naming the first problem: wrong
+    shape, fewer than 3 vertices, non-finite values, coinciding vertices, a degenerate
+    vertex, intersecting edges, or zero area.
 
     **Fields**
 
@@ -198,7 +210,15 @@ class Polygon(eqx.Module):
 
 
 class Finger(eqx.Module):
-    """The disk fingertip: a disk of `radius` (cm) that translates and never rotates."""
+    """The disk fingertip: a disk that translates and never rotates.
+
+    **Arguments**
+
+    - `radius`: $r > 0$, cm, finite.
+    - `where`: the name used in error messages (default `"finger.radius"`).
+
+    Raises `pushjax.InputError` for a radius that is not a finite positive number.
+    """
 
     radius: Array
 
@@ -208,17 +228,22 @@ class Finger(eqx.Module):
                 raise TypeError
             r = float(radius)
         except (TypeError, ValueError):
-            raise ValueError(f"{where}: must be a number, got {radius!r}") from None
+            raise InputError(f"{where}: must be a number, got {radius!r}") from None
         if not np.isfinite(r) or r <= 0:
-            raise ValueError(f"{where}: must be finite and > 0, got {r}")
+            raise InputError(f"{where}: must be finite and > 0, got {r}")
         self.radius = jnp.asarray(r)
 
 
 def world_vertices(polygon: Polygon, pose) -> Array:
     """Vertices `(n, 2)` (in the order given) of `polygon` placed at `pose = (x, y, θ)`.
 
-    `(x, y)` is the centroid and θ rotates the body frame to the world (see
-    `pushjax.world_pose`).
+    **Arguments**
+
+    - `polygon`: the `pushjax.Polygon`.
+    - `pose`: `(3,)` centroid `x`, `y` (cm) and orientation θ (rad), which rotates the
+      body frame to the world (as `pushjax.world_pose` returns it).
+
+    **Returns** `(n, 2)` world positions of the vertices, cm.
     """
     x, y, theta = pose[0], pose[1], pose[2]
     c, s = jnp.cos(theta), jnp.sin(theta)

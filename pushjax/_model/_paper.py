@@ -2,8 +2,6 @@
 
 __all__ = ["PAPER_HEPTAGON"]
 
-#: A 7-gon in the spirit of the paper's Figure 1 (the paper does not give its
-#: polygon). Edge 0 is 6 cm long, so the paper's 4.5 cm initial errors fit on it.
 PAPER_HEPTAGON = [
     [0.0, 0.0],
     [6.0, 0.0],
@@ -13,3 +11,9 @@ PAPER_HEPTAGON = [
     [-0.5, 4.0],
     [-1.0, 1.5],
 ]
+"""The 7-gon of pushjax's Table 1, Figure 1 and demo: vertices in cm, counter-clockwise.
+
+In the spirit of the paper's Figure 1 (the paper does not give its polygon). Edge 0,
+from `[0, 0]` to `[6, 0]`, is the contact edge and 6 cm long, so the paper's 4.5 cm
+initial errors fit on it. Pass it to `pushjax.PushSystem` or `pushjax.Polygon`.
+"""

@@ -16,6 +16,7 @@ import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 
+from .._errors import InputError
 from .._types import Array, ScalarLike
 
 __all__ = ["Push", "finger_motion", "jump_times"]
@@ -30,6 +31,11 @@ class Push(eqx.Module):
     - `accelerations`: `(m, 3)` rows `[duration, a_x, a_y]` (s, cm/s²), applied one
       after the other from t = 0; zero afterwards. May be empty.
     - `position`: `(2,)` finger centre at t = 0, cm (default the origin).
+    - `where`: the prefix of error messages (default `"push"`, the scenario section).
+
+    Validated here, outside `jit` (`pushjax.InputError` on bad input). Stored fields:
+    `position`, `velocity`, `durations` `(m,)` (s) and `accelerations` `(m, 2)`
+    (cm/s²). Pushes with the same number of segments stack (`pushjax.stack`) and vmap.
     """
 
     position: Array
@@ -43,24 +49,24 @@ class Push(eqx.Module):
         try:
             seg = np.asarray(accelerations, dtype=np.float64)
         except (TypeError, ValueError):
-            raise ValueError(
+            raise InputError(
                 f"{where}.acceleration: must be a list of [duration, ax, ay] rows of numbers, "
                 f"got {accelerations!r}"
             ) from None
         if seg.size == 0:
             seg = np.zeros((0, 3))
         if seg.ndim != 2 or seg.shape[1] != 3:
-            raise ValueError(
+            raise InputError(
                 f"{where}.acceleration: must be a list of [duration, ax, ay] rows, "
                 f"got shape {seg.shape}"
             )
         for k, row in enumerate(seg):
             if not np.isfinite(row).all():
-                raise ValueError(
+                raise InputError(
                     f"{where}.acceleration[{k}]: values must be finite, got {row.tolist()}"
                 )
             if row[0] < 0:
-                raise ValueError(f"{where}.acceleration[{k}]: duration must be >= 0, got {row[0]}")
+                raise InputError(f"{where}.acceleration[{k}]: duration must be >= 0, got {row[0]}")
         self.position = jnp.asarray(pos)
         self.velocity = jnp.asarray(vel)
         self.durations = jnp.asarray(seg[:, 0])
@@ -71,21 +77,36 @@ def _vector(value, where: str) -> np.ndarray:
     try:
         v = np.asarray(value, dtype=np.float64)
     except (TypeError, ValueError):
-        raise ValueError(f"{where}: must be a pair of numbers [x, y], got {value!r}") from None
+        raise InputError(f"{where}: must be a pair of numbers [x, y], got {value!r}") from None
     if v.shape != (2,):
-        raise ValueError(f"{where}: must be a pair of numbers [x, y], got shape {v.shape}")
+        raise InputError(f"{where}: must be a pair of numbers [x, y], got shape {v.shape}")
     if not np.isfinite(v).all():
-        raise ValueError(f"{where}: values must be finite, got {v.tolist()}")
+        raise InputError(f"{where}: values must be finite, got {v.tolist()}")
     return v
 
 
 def jump_times(push: Push) -> Array:
-    """The `(m,)` times at which segments end (the acceleration may jump there)."""
+    """The times at which the push's segments end: the acceleration may jump there.
+
+    **Arguments**
+
+    - `push`: the `pushjax.Push`.
+
+    **Returns** `(m,)` cumulative segment end times, s (`cumsum(push.durations)`);
+    the simulator and observers make their solver steps land on them.
+    """
     return jnp.cumsum(push.durations)
 
 
 def finger_motion(push: Push, t: ScalarLike) -> tuple[Array, Array, Array]:
     r"""Finger position, velocity and acceleration at time `t` (world frame).
+
+    **Arguments**
+
+    - `push`: the `pushjax.Push`.
+    - `t`: time, s (scalar; `jax.vmap` over times).
+
+    **Returns** `(position, velocity, acceleration)`, each `(2,)`: cm, cm/s, cm/s².
 
     With segment `k` starting at $t_k$ and lasting $D_k$, and $\tau_k =
     \operatorname{clip}(t - t_k, 0, D_k)$:

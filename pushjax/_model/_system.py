@@ -13,10 +13,11 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 
+from .._errors import InputError
 from .._types import Array
 from ._geometry import Finger, Polygon
 
-__all__ = ["PushSystem", "OBSERVED_CONTACTS", "known_contact"]
+__all__ = ["PushSystem", "known_contact"]
 
 #: The contact modes an observer or estimator can take as known.
 OBSERVED_CONTACTS = ("frictionless", "rolling")
@@ -24,22 +25,22 @@ OBSERVED_CONTACTS = ("frictionless", "rolling")
 
 def _number(value, where: str, *, positive=False, nonnegative=False, allow_inf=False) -> float:
     if isinstance(value, bool):
-        raise ValueError(f"{where}: must be a number, got {value!r}")
+        raise InputError(f"{where}: must be a number, got {value!r}")
     try:
         x = float(value)
     except (TypeError, ValueError):
-        raise ValueError(f"{where}: must be a number, got {value!r}") from None
+        raise InputError(f"{where}: must be a number, got {value!r}") from None
     if math.isnan(x) or (math.isinf(x) and not (allow_inf and x > 0)):
-        raise ValueError(f"{where}: must be finite{' or inf' if allow_inf else ''}, got {x}")
+        raise InputError(f"{where}: must be finite{' or inf' if allow_inf else ''}, got {x}")
     if positive and not x > 0:
-        raise ValueError(f"{where}: must be > 0, got {x}")
+        raise InputError(f"{where}: must be > 0, got {x}")
     if nonnegative and not x >= 0:
-        raise ValueError(f"{where}: must be >= 0, got {x}")
+        raise InputError(f"{where}: must be >= 0, got {x}")
     return x
 
 
 class PushSystem(eqx.Module):
-    """A disk finger pushing one edge of a polygon on a table (MODEL.md).
+    """A disk finger pushing one edge of a polygon on a table (docs: Model).
 
     **Arguments**
 
@@ -53,6 +54,11 @@ class PushSystem(eqx.Module):
       `inf` allows rolling only.
     - `gravity`: g > 0, cm/s² (default 981).
     - `mass`: object mass in grams (default 100); only used to report forces in dyn.
+
+    Every argument is validated here, outside `jit`; a bad one raises
+    `pushjax.InputError` naming its scenario key (e.g. `friction.support`). The edge
+    quantities are available as properties: `d` (cm), `u_lo`, `u_hi` (cm), `rho` (the
+    radius of gyration ρ, cm), `edge_tangent` ($t_b$) and `edge_normal` ($n_b$).
     """
 
     polygon: Polygon
@@ -81,14 +87,14 @@ class PushSystem(eqx.Module):
                 raise TypeError
             edge = operator.index(edge)
         except TypeError:
-            raise ValueError(
+            raise InputError(
                 f"object.contact_edge: must be an integer edge index, got {edge!r}"
             ) from None
         if not 0 <= edge < n:
-            raise ValueError(f"object.contact_edge: must be in 0..{n - 1}, got {edge}")
+            raise InputError(f"object.contact_edge: must be in 0..{n - 1}, got {edge}")
         d = float(polygon.edge_distance[edge])
         if d <= 1e-12 * float(polygon.circumradius):
-            raise ValueError(
+            raise InputError(
                 f"object.contact_edge: edge {edge} has the centroid on or outside its line "
                 f"(d = {d:.4g} cm); the finger must push an edge with d > 0"
             )
@@ -102,7 +108,7 @@ class PushSystem(eqx.Module):
         self.gravity = jnp.asarray(_number(gravity, "friction.gravity", positive=True))
         self.mass = jnp.asarray(_number(mass, "object.mass", positive=True))
 
-    # Edge quantities of MODEL.md, gathered so that `edge` may be batched.
+    # Edge quantities of the Model page, gathered so that `edge` may be batched.
     @property
     def d(self) -> Array:
         return self.polygon.edge_distance[self.edge]
@@ -140,19 +146,18 @@ def known_contact(system: PushSystem, contact: str | None, where: str, who: str)
         try:
             mu_c = float(system.contact_mu)
         except jax.errors.ConcretizationTypeError:
-            raise ValueError(
-                f"{where}: system.contact_mu is traced; pass contact='frictionless' or "
-                "'rolling'"
+            raise InputError(
+                f"{where}: system.contact_mu is traced; pass contact='frictionless' or 'rolling'"
             ) from None
         if mu_c == 0.0:
             contact = "frictionless"
         elif math.isinf(mu_c):
             contact = "rolling"
         else:
-            raise ValueError(
+            raise InputError(
                 f"{where}: contact friction {mu_c} allows sliding; {who} needs a known "
                 "mode, pass contact='frictionless' or 'rolling'"
             )
     if contact not in OBSERVED_CONTACTS:
-        raise ValueError(f"{where}: must be one of {OBSERVED_CONTACTS}, got {contact!r}")
+        raise InputError(f"{where}: must be one of {OBSERVED_CONTACTS}, got {contact!r}")
     return contact

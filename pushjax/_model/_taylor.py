@@ -32,6 +32,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .._errors import InputError
 from .._types import Array
 
 __all__ = ["TaylorPolynomial", "taylor_polynomial"]
@@ -72,7 +73,13 @@ class TaylorPolynomial(eqx.Module):
     r"""$T(z) = \sum_{j \le K} \sum_{|\alpha| = j} a_{j,\alpha}\,\delta^\alpha$,
     $\delta = (z - z_0)/S$: a Taylor polynomial from `taylor_polynomial`.
 
-    `coefficients[j]` has shape `(N_j, p)`; call it as `poly(z) -> (p,)`.
+    - `centre`: `(k,)` the expansion point $z_0$.
+    - `scales`: `(k,)` the units $S$ of the expansion variable.
+    - `coefficients`: `coefficients[j]` has shape `(N_j, p)`, the coefficients of the
+      `N_j` monomials of degree `j` (multi-indices in reverse lexicographic order).
+
+    Call it as `poly(z) -> (p,)`; `poly.degree` is $K$. A pytree: it can be traced,
+    vmapped and differentiated (in `z`, to any order).
     """
 
     centre: Array
@@ -99,9 +106,19 @@ def taylor_polynomial(
     expansion variable $\delta = (z - z_0)/S$ (default 1); choose them as the
     coordinates' typical sizes so the directions are balanced. Pure: it may be
     `vmap`ped and differentiated through (with respect to `centre`).
+
+    **Arguments**
+
+    - `fn`: the map, `(k,) -> (p,)`, pure JAX.
+    - `centre`: `(k,)` the expansion point $z_0$, in `fn`'s units.
+    - `degree`: $K \ge 0$, a Python int.
+    - `scales`: `(k,)` or a scalar, in the units of `z` (default 1).
+
+    **Returns** a `TaylorPolynomial`. Raises `pushjax.InputError` for a negative
+    degree.
     """
     if degree < 0:
-        raise ValueError(f"degree must be >= 0, got {degree}")
+        raise InputError(f"degree must be >= 0, got {degree}")
     centre = jnp.asarray(centre, dtype=float)
     k = centre.shape[0]
     scales = jnp.ones(k) if scales is None else jnp.broadcast_to(jnp.asarray(scales, float), (k,))

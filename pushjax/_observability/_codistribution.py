@@ -85,6 +85,14 @@ def observation_space(system: ControlAffineSystem, order: int):
     $(i_1, \dots, i_l)$ of `pushjax.lie_words(1 + m, order)` over the fields
     $(f, g_1, \dots, g_m)$ (index 0 is the drift), so $R = p \sum_{l \le K}(1+m)^l$.
     `codistribution_labels` names the rows.
+
+    **Arguments**
+
+    - `system`: a `ControlAffineSystem` with `p` outputs and `m` inputs.
+    - `order`: the longest word $K \ge 0$.
+
+    **Returns** the function `x -> (R,)`, single-state and pure (`jax.vmap` it), each
+    row in the units of its output per unit time to the power of the word's length.
     """
     tree = lie_derivative_tree(system.outputs, system.fields, order)
 
@@ -102,6 +110,15 @@ def observability_codistribution(system: ControlAffineSystem, x, order: int = 3)
     `system.localised(x, order)`: rows of words up to length `order` need the fields'
     derivatives up to order `order` only, so a Taylor substitution of that degree at
     `x` (support friction, in the paper's systems) leaves the matrix unchanged.
+
+    **Arguments**
+
+    - `system`: a `ControlAffineSystem`.
+    - `x`: `(n,)` the state, in the system's units.
+    - `order`: the longest word (default 3).
+
+    **Returns** the `(R, n)` matrix, unscaled (see `observability_rank` for the
+    dimensionless test).
     """
     x = jnp.asarray(x, dtype=float)
     local = system.localised(x, order)
@@ -109,7 +126,16 @@ def observability_codistribution(system: ControlAffineSystem, x, order: int = 3)
 
 
 def codistribution_labels(system: ControlAffineSystem, order: int) -> list[str]:
-    """Names of the rows of `observability_codistribution`, e.g. `"L_g_a_FN L_f s"`."""
+    """Names of the rows of `observability_codistribution`, e.g. `"L_g_a_FN L_f s"`.
+
+    **Arguments**
+
+    - `system`: a `ControlAffineSystem` (its field and output names are used).
+    - `order`: the longest word, as for the codistribution.
+
+    **Returns** a list of `R` strings: the fields of the word, outermost first, then
+    the output name.
+    """
     names = system.field_names
     labels = []
     for word in lie_words(len(names), order):
@@ -119,7 +145,19 @@ def codistribution_labels(system: ControlAffineSystem, order: int) -> list[str]:
 
 
 def codistribution_row_scales(system: ControlAffineSystem, order: int) -> Array:
-    r"""`(R,)` row factors $\prod_{X_l \in w} c_l / Y_j$ (module docstring)."""
+    r"""`(R,)` row factors $\prod_{X_l \in w} c_l / Y_j$ of the dimensionless rank test.
+
+    Row (word $w$, output $j$) of the codistribution is multiplied by the product of
+    the field scales of its word ($c_f = T$, $c_{g_i} = T A_i$) over the output's scale
+    $Y_j$ (docs: Observability, "How it is computed").
+
+    **Arguments**
+
+    - `system`: a `ControlAffineSystem` (its `field_scales` and `output_scales`).
+    - `order`: the longest word, as for the codistribution.
+
+    **Returns** the `(R,)` factors, in units that make each row dimensionless.
+    """
     c, y = system.field_scales, system.output_scales
     words = lie_words(len(system.field_names), order)
     return jnp.concatenate([jnp.prod(c[np.asarray(w, dtype=int)]) / y for w in words])
@@ -128,8 +166,17 @@ def codistribution_row_scales(system: ControlAffineSystem, order: int) -> Array:
 def observability_rank(matrix, row_scales=None, column_scales=None, rtol=None):
     r"""Rank of `diag(row_scales) @ matrix @ diag(column_scales)` from its SVD.
 
-    Pure and single-sample; `vmap` it over a batch of matrices. `rtol` defaults to
-    `1e3 · max(R, n) · eps` (module docstring). Returns an `ObservabilityReport`.
+    Pure and single-sample; `vmap` it over a batch of matrices.
+
+    **Arguments**
+
+    - `matrix`: `(R, n)` the codistribution (or any matrix).
+    - `row_scales`: `(R,)` row factors (e.g. `codistribution_row_scales`), or `None`.
+    - `column_scales`: `(n,)` column factors (the state scales $X$), or `None`.
+    - `rtol`: the relative rank threshold; default `1e3 · max(R, n) · eps` (module
+      docstring).
+
+    **Returns** an `ObservabilityReport` of the scaled matrix.
     """
     matrix = jnp.asarray(matrix, dtype=float)
     num_rows, n = matrix.shape
@@ -165,6 +212,16 @@ def observability_report(
     `observability_rank(observability_codistribution(system, x, order),
     codistribution_row_scales(system, order), system.state_scales, rtol)`.
     Single-state; to survey many states, `jax.jit(jax.vmap(...))` it once.
+
+    **Arguments**
+
+    - `system`: a `ControlAffineSystem` (e.g. `pushjax.frictionless_contact_system`).
+    - `x`: `(n,)` the state, in the system's units.
+    - `order`: the longest word (default 3).
+    - `rtol`: the relative rank threshold (default as `observability_rank`).
+
+    **Returns** an `ObservabilityReport`; `rank == n` means the rank condition holds
+    at `x` with words up to `order`.
     """
     matrix = observability_codistribution(system, x, order)
     return observability_rank(

@@ -5,8 +5,8 @@ The GHO observer (Gauthier, Hammouri and Othman 1992; the paper's Theorem 4 and
 $$\Phi(x) = \big(h,\ L_f h,\ \dots,\ L_f^{n-1} h\big)(x)$$
 of one output $h$ and the drift $f$, for the $n$ unknown states. It needs
 $\partial\Phi/\partial x$ invertible and inverts it at every step, so where that
-Jacobian is singular or ill-conditioned the observer cannot work (MODEL.md "The GHO
-observer", *Locality*). For the paper's systems $h = s$ and the unknown states are
+Jacobian is singular or ill-conditioned the observer cannot work (docs: Model, "The
+GHO observer", *Locality*). For the paper's systems $h = s$ and the unknown states are
 $(s, u, \omega, v_T)$ (frictionless and sliding, $n = 4$:
 $\Phi = (s, r\omega, r L_f\omega, r L_f^2\omega)$) or $(s, u, \omega)$ (rolling,
 $n = 3$); $v_{FT}$, $v_{FN}$ are known, so their columns are left out
@@ -62,7 +62,16 @@ def _num(system: ControlAffineSystem) -> int:
 
 def gho_map(system: ControlAffineSystem, x, output: int = 0) -> Array:
     r"""$\Phi(x) = (h, L_f h, \dots, L_f^{n-1} h)$ for output `output`, shape `(n,)`,
-    with `n = len(system.gho_states)` and $f$ the drift."""
+    with `n = len(system.gho_states)` and $f$ the drift.
+
+    **Arguments**
+
+    - `system`: a `ControlAffineSystem` (e.g. `pushjax.frictionless_contact_system`).
+    - `x`: the full state of the system, in its units.
+    - `output`: index of the output $h$ (default 0: $s$ for the paper's systems).
+
+    **Returns** `(n,)`: row $k$ is $L_f^k h$, in the output's units per $\mathrm{s}^k$.
+    """
     n = _num(system)
     return lie_derivatives(system.output(output), system.drift, n - 1)(jnp.asarray(x, float))
 
@@ -73,6 +82,14 @@ def gho_jacobian(system: ControlAffineSystem, x, output: int = 0) -> Array:
 
     Uses `system.localised(x, n - 1)`: $\Phi$'s last row needs the drift's derivatives
     up to order $n - 1$ only.
+
+    **Arguments**
+
+    - `system`: a `ControlAffineSystem`.
+    - `x`: the full state, in the system's units.
+    - `output`: index of the output $h$ (default 0).
+
+    **Returns** the `(n, n)` Jacobian.
     """
     x = jnp.asarray(x, dtype=float)
     local = system.localised(x, _num(system) - 1)
@@ -84,6 +101,15 @@ def gho_conditioning(system: ControlAffineSystem, x, output: int = 0) -> GHOCond
     """The conditioning of the dimensionless GHO Jacobian at `x` (module docstring).
 
     Pure and single-state; `jax.vmap` it over states.
+
+    **Arguments**
+
+    - `system`: a `ControlAffineSystem` (its state, output and time scales are used).
+    - `x`: the full state, in the system's units.
+    - `output`: index of the output $h$ (default 0).
+
+    **Returns** a `GHOConditioning` (dimensionless singular values, condition number,
+    determinant, rank).
     """
     n = _num(system)
     jac = gho_jacobian(system, x, output)

@@ -17,6 +17,7 @@ from collections.abc import Callable, Sequence
 import jax
 import jax.numpy as jnp
 
+from .._errors import InputError
 from .._types import Array
 
 __all__ = [
@@ -32,7 +33,16 @@ Function = Callable[[Array], Array]
 
 
 def lie_derivative(h: Function, f: Field) -> Function:
-    """Return $L_f h$: the function `x -> (∂h/∂x)(x) · f(x)` (one `jax.jvp`)."""
+    r"""Return $L_f h$: the function `x -> (∂h/∂x)(x) · f(x)` (one `jax.jvp`).
+
+    **Arguments**
+
+    - `h`: the function, `x -> ()` or `x -> (p,)`, pure JAX.
+    - `f`: the vector field, `x -> (n,)`.
+
+    **Returns** the function $L_f h$, `x -> ` the shape of `h(x)`, in the units of $h$
+    per unit time of $f$. Compose it for repeated derivatives (`lie_sequence`).
+    """
 
     def lf_h(x):
         return jax.jvp(h, (x,), (f(x),))[1]
@@ -45,6 +55,14 @@ def lie_sequence(h: Function, fields: Sequence[Field]) -> Function:
 
     The rightmost field acts first, as in the usual notation:
     `lie_sequence(s, [g_N, f, g_N, f])` is $L_{g_N} L_f L_{g_N} L_f\\,s$.
+
+    **Arguments**
+
+    - `h`: the function, `x -> ()` or `x -> (p,)`.
+    - `fields`: the vector fields `[f_1, ..., f_k]`, each `x -> (n,)` (may be empty:
+      then `h` itself).
+
+    **Returns** the function `x -> ` the shape of `h(x)`.
     """
     out = h
     for field in reversed(list(fields)):
@@ -53,9 +71,20 @@ def lie_sequence(h: Function, fields: Sequence[Field]) -> Function:
 
 
 def lie_derivatives(h: Function, f: Field, order: int) -> Function:
-    """Return `x -> stack([h, L_f h, ..., L_f^order h])` along a new leading axis."""
+    """Return `x -> stack([h, L_f h, ..., L_f^order h])` along a new leading axis.
+
+    **Arguments**
+
+    - `h`: the function, `x -> ()` or `x -> (p,)`.
+    - `f`: the vector field, `x -> (n,)`.
+    - `order`: the highest power $k \\ge 0$ of $L_f$.
+
+    **Returns** the function `x -> (order + 1, *h_shape)`; row `k` is $L_f^k h$ (the
+    GHO map's rows, `pushjax.gho_map`). Raises `pushjax.InputError` for a negative
+    order.
+    """
     if order < 0:
-        raise ValueError(f"order must be >= 0, got {order}")
+        raise InputError(f"order must be >= 0, got {order}")
 
     def all_orders(x):
         out, g = [], h
@@ -73,11 +102,18 @@ def lie_words(num_fields: int, order: int) -> tuple[tuple[int, ...], ...]:
     A word `(i_1, ..., i_k)` stands for $L_{f_{i_1}} \\cdots L_{f_{i_k}} h$ (the
     rightmost field acts first, as in `lie_sequence`); `()` is $h$ itself. There are
     $\\sum_{k=0}^{K} m^k$ words for `m = num_fields` and `K = order`.
+
+    **Arguments**
+
+    - `num_fields`: `m >= 1`, the number of fields (drift and inputs).
+    - `order`: the longest word `K >= 0`.
+
+    **Returns** a tuple of words, each a tuple of field indices.
     """
     if order < 0:
-        raise ValueError(f"order must be >= 0, got {order}")
+        raise InputError(f"order must be >= 0, got {order}")
     if num_fields < 1:
-        raise ValueError(f"num_fields must be >= 1, got {num_fields}")
+        raise InputError(f"num_fields must be >= 1, got {num_fields}")
     return tuple(
         w for k in range(order + 1) for w in itertools.product(range(num_fields), repeat=k)
     )
@@ -99,7 +135,7 @@ def lie_derivative_tree(h: Function, fields: Callable[[Array], Array], order: in
     Values equal `lie_sequence(h, [f_{i_1}, ..., f_{i_k}])` word by word.
     """
     if order < 0:
-        raise ValueError(f"order must be >= 0, got {order}")
+        raise InputError(f"order must be >= 0, got {order}")
 
     def level0(x):
         return [jnp.asarray(h(x))[None]]

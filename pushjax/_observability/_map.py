@@ -45,6 +45,17 @@ def observability_map(
     """Codistribution and GHO conditioning over the grid `u` × `omega` around `base_state`.
 
     Pure; `jax.jit` it with `order` static (`eqx.filter_jit` does so for Python ints).
+
+    **Arguments**
+
+    - `system`: one of the paper's systems (state 1 is $u$, state 2 is $\\omega$).
+    - `base_state`: the full state whose other entries are held, system units.
+    - `u`: `(U,)` contact positions on the edge, cm.
+    - `omega`: `(W,)` angular velocities, rad/s.
+    - `order`: the longest word of the codistribution (default 3).
+
+    **Returns** an `ObservabilityMap` on the `(W, U)` grid; `pushjax.plot_observability_map`
+    draws it.
     """
     base = jnp.asarray(base_state, dtype=float)
     u, omega = jnp.asarray(u, dtype=float), jnp.asarray(omega, dtype=float)

@@ -4,11 +4,12 @@ A `ControlAffineSystem` is $\dot x = f(x) + \sum_i a_i\,g_i(x)$, $y = h(x)$, wri
 as pure JAX functions of `(params, x)`. `pushjax.observability_codistribution` and
 `pushjax.gho_map` take one.
 
-**The paper's systems** (Section 3.2, MODEL.md "Observability"). The finger velocity
+**The paper's systems** (Section 3.2; docs: Model, "The paper's control-affine
+systems"). The finger velocity
 joins the state, its acceleration is the input, and the sensed contact position and
 the (known) finger velocity are the outputs. Components are in the contact frame
 $(T, N)$ with the paper's normal $N = -n$, so $v_{FN} = -v_{Fn}$ and
-$a_{FN} = -a_{Fn}$ (MODEL.md "Geometry and frames"):
+$a_{FN} = -a_{Fn}$ (docs: Model, "Geometry and frames"):
 
 - frictionless and sliding contact: $x = (s, u, \omega, v_T, v_{FT}, v_{FN})$;
 - rolling contact: $x = (s, u, \omega, v_{FT}, v_{FN})$;
@@ -41,6 +42,7 @@ import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 
+from .._errors import InputError
 from .._model._dynamics import contact_friction
 from .._model._system import PushSystem
 from .._model._taylor import TaylorPolynomial, taylor_polynomial
@@ -60,14 +62,14 @@ def _names(names, count: int, prefix: str, where: str) -> tuple[str, ...]:
         return tuple(f"{prefix}{i}" for i in range(count))
     names = tuple(str(n) for n in names)
     if len(names) != count:
-        raise ValueError(f"{where}: expected {count} names, got {len(names)}: {names}")
+        raise InputError(f"{where}: expected {count} names, got {len(names)}: {names}")
     return names
 
 
 def _scales(value, count: int, where: str) -> Array:
     v = np.broadcast_to(np.asarray(1.0 if value is None else value, dtype=np.float64), (count,))
     if not (np.isfinite(v).all() and (v > 0).all()):
-        raise ValueError(f"{where}: scales must be finite and > 0, got {v.tolist()}")
+        raise InputError(f"{where}: scales must be finite and > 0, got {v.tolist()}")
     return jnp.asarray(v)
 
 
@@ -137,7 +139,7 @@ class ControlAffineSystem(eqx.Module):
     ):
         n, m, p = int(num_states), int(num_inputs), int(num_outputs)
         if n < 1 or m < 0 or p < 1:
-            raise ValueError(
+            raise InputError(
                 f"need num_states >= 1, num_inputs >= 0, num_outputs >= 1; got {n, m, p}"
             )
         self.params = params
@@ -148,7 +150,7 @@ class ControlAffineSystem(eqx.Module):
         self.output_names = _names(output_names, p, "y", "output_names")
         gho = tuple(range(n)) if gho_states is None else tuple(int(i) for i in gho_states)
         if not gho or len(set(gho)) != len(gho) or not all(0 <= i < n for i in gho):
-            raise ValueError(f"gho_states: must be distinct indices in 0..{n - 1}, got {gho}")
+            raise InputError(f"gho_states: must be distinct indices in 0..{n - 1}, got {gho}")
         self.gho_states = gho
         self.state_scales = _scales(state_scales, n, "state_scales")
         self.output_scales = _scales(output_scales, p, "output_scales")
@@ -238,16 +240,25 @@ def linear_system(A, B, C, **kwargs) -> ControlAffineSystem:
 
     Its observation space is spanned by the rows of $C A^k$, so its codistribution has
     the rank of the Kalman observability matrix $[C; CA; \dots; CA^{n-1}]$.
-    Keyword arguments go to `ControlAffineSystem` (names, scales).
+
+    **Arguments**
+
+    - `A`: `(n, n)` the drift matrix.
+    - `B`: `(n, m)` the input matrix (`m` may be 0; a 1-D array is one input).
+    - `C`: `(p, n)` the output matrix (a 1-D array is one output).
+    - `**kwargs`: passed to `ControlAffineSystem` (names, scales, `gho_states`).
+
+    **Returns** the `ControlAffineSystem`. Raises `pushjax.InputError` for
+    inconsistent shapes.
     """
     A = np.asarray(A, dtype=np.float64)
     C = np.atleast_2d(np.asarray(C, dtype=np.float64))
     n = A.shape[0] if A.ndim == 2 else -1
     if A.shape != (n, n) or n < 1:
-        raise ValueError(f"A: must be a square matrix, got shape {A.shape}")
+        raise InputError(f"A: must be a square matrix, got shape {A.shape}")
     B = np.asarray(B, dtype=np.float64).reshape(n, -1) if np.size(B) else np.zeros((n, 0))
     if C.shape[1] != n:
-        raise ValueError(f"C: must have {n} columns, got shape {C.shape}")
+        raise InputError(f"C: must have {n} columns, got shape {C.shape}")
     params = _Linear(jnp.asarray(A), jnp.asarray(B), jnp.asarray(C))
     return ControlAffineSystem(
         _linear_drift,
@@ -385,19 +396,19 @@ def _contact_system(
     velocity_scale,
 ) -> ControlAffineSystem:
     if not isinstance(system, PushSystem):
-        raise ValueError(f"system: must be a pushjax.PushSystem, got {type(system).__name__}")
+        raise InputError(f"system: must be a pushjax.PushSystem, got {type(system).__name__}")
     if drift not in ("corrected", "printed"):
-        raise ValueError(f'drift: must be "corrected" or "printed", got {drift!r}')
+        raise InputError(f'drift: must be "corrected" or "printed", got {drift!r}')
     mu = float(system.support_mu)
     friction = mu > 0 if support_friction is None else bool(support_friction)
     mu_c = float(system.contact_mu)
     if kind == "sliding" and not np.isfinite(mu_c):
-        raise ValueError("system.contact_mu: sliding needs a finite contact friction, got inf")
+        raise InputError("system.contact_mu: sliding needs a finite contact friction, got inf")
     sigma_mu = sigma * mu_c if kind == "sliding" else 0.0
     length = float(system.rho) if length_scale is None else float(length_scale)
     speed = float(velocity_scale)
     if not (np.isfinite(length) and length > 0 and np.isfinite(speed) and speed > 0):
-        raise ValueError(
+        raise InputError(
             f"length_scale and velocity_scale: must be finite and > 0, got {length}, {speed}"
         )
     rate = speed / length
@@ -441,7 +452,27 @@ def _contact_system(
     )
 
 
-_DOC_ARGS = r"""
+def frictionless_contact_system(
+    system: PushSystem,
+    *,
+    drift: Literal["corrected", "printed"] = "corrected",
+    support_friction: bool | None = None,
+    length_scale: float | None = None,
+    velocity_scale: float = 5.0,
+) -> ControlAffineSystem:
+    r"""The paper's 6-state system (8)–(9): frictionless finger contact.
+
+    $x = (s, u, \omega, v_T, v_{FT}, v_{FN})$, inputs $(a_{FT}, a_{FN})$, output
+    $y = (s, v_{FT}, v_{FN})$. With $K_0 = -2\omega(v_T - v_{FT}) + (r + d)\omega^2$
+    and support friction $(F_T, F_n, \tau)$ (docs: Model, "Frictionless contact"):
+    $$f = \begin{pmatrix} r\omega \\ v_T - v_{FT} - (r + d)\omega \\
+      \dfrac{u (K_0 - F_n) + \tau}{u^2 + \rho^2} \\ \omega(v_{FN} + u\omega) + F_T \\
+      \omega v_{FN} \\ -\omega v_{FT} \end{pmatrix},\quad
+      g_T = e_5,\quad
+      g_N = \Big(0, 0, -\frac{u}{u^2 + \rho^2}, 0, 0, 1\Big)^{\!\top},$$
+    so that $L_{g_N} L_f s = -r u/(u^2 + \rho^2)$ (paper, proof of Theorem 3).
+    Units: cm, s, rad.
+
     **Arguments**
 
     - `system`: a `pushjax.PushSystem` (polygon, contact edge, finger radius `r`,
@@ -455,29 +486,8 @@ _DOC_ARGS = r"""
       $(L, L, V/L, V, V, V)$ (rolling: without $v_T$), outputs $(L, V, V)$,
       accelerations $A = V^2/L$, or $\max(V^2/L, \mu g)$ with support friction,
       and time $\sqrt{L/A}$ ($= L/V$ without friction).
-"""
 
-
-def frictionless_contact_system(
-    system: PushSystem,
-    *,
-    drift: Literal["corrected", "printed"] = "corrected",
-    support_friction: bool | None = None,
-    length_scale: float | None = None,
-    velocity_scale: float = 5.0,
-) -> ControlAffineSystem:
-    r"""The paper's 6-state system (8)–(9): frictionless finger contact.
-
-    $x = (s, u, \omega, v_T, v_{FT}, v_{FN})$, inputs $(a_{FT}, a_{FN})$, output
-    $y = (s, v_{FT}, v_{FN})$. With $K_0 = -2\omega(v_T - v_{FT}) + (r + d)\omega^2$
-    and support friction $(F_T, F_n, \tau)$ (MODEL.md "Frictionless contact"):
-    $$f = \begin{pmatrix} r\omega \\ v_T - v_{FT} - (r + d)\omega \\
-      \dfrac{u (K_0 - F_n) + \tau}{u^2 + \rho^2} \\ \omega(v_{FN} + u\omega) + F_T \\
-      \omega v_{FN} \\ -\omega v_{FT} \end{pmatrix},\quad
-      g_T = e_5,\quad
-      g_N = \Big(0, 0, -\frac{u}{u^2 + \rho^2}, 0, 0, 1\Big)^{\!\top},$$
-    so that $L_{g_N} L_f s = -r u/(u^2 + \rho^2)$ (paper, proof of Theorem 3).
-    Units: cm, s, rad.
+    **Returns** the 6-state `ControlAffineSystem` (GHO unknowns $(s, u, \omega, v_T)$).
     """
     return _contact_system(
         system, "frictionless", 0.0, drift, support_friction, length_scale, velocity_scale
@@ -498,14 +508,31 @@ def sliding_contact_system(
     The frictionless state, inputs and outputs, with $\lambda = u + \sigma\mu_c d$,
     $D = \rho^2 + u\lambda$, $\dot\omega = (\lambda(K - F_n) + \tau)/D$,
     $f_n = K - u\dot\omega - F_n$ and
-    $\dot v_T = -\sigma\mu_c f_n + F_T + \omega(v_{FN} + u\omega)$ (MODEL.md
+    $\dot v_T = -\sigma\mu_c f_n + F_T + \omega(v_{FN} + u\omega)$ (docs: Model,
     "Sliding"), where $K = K_0 - a_{FN}$. Hence
     $g_N = (0, 0, -\lambda/D, \sigma\mu_c\rho^2/D, 0, 1)$ and $g_T = e_5$.
     `sigma` is the slip sign ±1; μ_c is `system.contact_mu` (finite). The fields
     are singular where $D = 0$ (Painlevé), which needs $\mu_c d > 2\rho$.
+
+    **Arguments**
+
+    - `system`: a `pushjax.PushSystem` (polygon, contact edge, finger radius `r`,
+      support friction μ and g; its `contact_mu` is used by sliding only).
+    - `drift`: `"corrected"` (default) or `"printed"`, the paper's (9) with zero
+      drift for $v_{FT}$, $v_{FN}$ (see the module docstring, "Erratum").
+    - `support_friction`: include the support friction terms; default: when
+      `system.support_mu > 0`. With `False` the fields are those of μ = 0.
+    - `length_scale` $L$ (default ρ, cm) and `velocity_scale` $V$ (default 5 cm/s,
+      the paper's push speed) set the scales of the dimensionless rank test: states
+      $(L, L, V/L, V, V, V)$ (rolling: without $v_T$), outputs $(L, V, V)$,
+      accelerations $A = V^2/L$, or $\max(V^2/L, \mu g)$ with support friction,
+      and time $\sqrt{L/A}$ ($= L/V$ without friction).
+    - `sigma`: the slip sign, `+1` or `-1`.
+
+    **Returns** the 6-state `ControlAffineSystem`.
     """
     if sigma not in (1, -1):
-        raise ValueError(f"sigma: must be +1 or -1, got {sigma!r}")
+        raise InputError(f"sigma: must be +1 or -1, got {sigma!r}")
     return _contact_system(
         system, "sliding", float(sigma), drift, support_friction, length_scale, velocity_scale
     )
@@ -522,17 +549,29 @@ def rolling_contact_system(
     r"""Rolling contact (no slip): the 5-state $x = (s, u, \omega, v_{FT}, v_{FN})$.
 
     $v_T = v_{FT} + d\omega$ is not a state, and $u + s$ is constant. With
-    $D = u^2 + d^2 + \rho^2$ (MODEL.md "Rolling", $a_{Fn} = -a_{FN}$):
+    $D = u^2 + d^2 + \rho^2$ (docs: Model, "Rolling"; $a_{Fn} = -a_{FN}$):
     $$f = \Big(r\omega,\ -r\omega,\ \frac{r u\omega^2 + d F_T - u F_n + \tau}{D},\
       \omega v_{FN},\ -\omega v_{FT}\Big),\quad
       g_T = \Big(0, 0, -\frac{d}{D}, 1, 0\Big),\quad
       g_N = \Big(0, 0, -\frac{u}{D}, 0, 1\Big).$$
     Output $(s, v_{FT}, v_{FN})$. The GHO map uses $(s, u, \omega)$ (n = 3).
+
+    **Arguments**
+
+    - `system`: a `pushjax.PushSystem` (polygon, contact edge, finger radius `r`,
+      support friction μ and g; its `contact_mu` is used by sliding only).
+    - `drift`: `"corrected"` (default) or `"printed"`, the paper's (9) with zero
+      drift for $v_{FT}$, $v_{FN}$ (see the module docstring, "Erratum").
+    - `support_friction`: include the support friction terms; default: when
+      `system.support_mu > 0`. With `False` the fields are those of μ = 0.
+    - `length_scale` $L$ (default ρ, cm) and `velocity_scale` $V$ (default 5 cm/s,
+      the paper's push speed) set the scales of the dimensionless rank test: states
+      $(L, L, V/L, V, V, V)$ (rolling: without $v_T$), outputs $(L, V, V)$,
+      accelerations $A = V^2/L$, or $\max(V^2/L, \mu g)$ with support friction,
+      and time $\sqrt{L/A}$ ($= L/V$ without friction).
+
+    **Returns** the 5-state `ControlAffineSystem`.
     """
     return _contact_system(
         system, "rolling", 0.0, drift, support_friction, length_scale, velocity_scale
     )
-
-
-for _fn in (frictionless_contact_system, sliding_contact_system, rolling_contact_system):
-    _fn.__doc__ += _DOC_ARGS

@@ -1,7 +1,6 @@
 """Sensing (layer 5): the contact-angle sensor, the force sensor, recordings, finger paths."""
 
 from ._angle_sensor import AngleSensor as AngleSensor
-from ._angle_sensor import held_sample as held_sample
 from ._angle_sensor import measure_angles as measure_angles
 from ._angle_sensor import sample_times as sample_times
 from ._finger_path import canonical_push as canonical_push

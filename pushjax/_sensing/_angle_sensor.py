@@ -26,9 +26,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .._errors import InputError
 from .._types import Array
 
-__all__ = ["AngleSensor", "held_sample", "measure_angles", "sample_times"]
+__all__ = ["AngleSensor", "measure_angles", "sample_times"]
 
 
 class AngleSensor(eqx.Module):
@@ -39,6 +40,9 @@ class AngleSensor(eqx.Module):
     - `rate`: sampling rate `f_s` in Hz (default 2000).
     - `noise`: standard deviation σ of each reading, degrees (default 0.5).
     - `offset`: constant bias of the readings, degrees (default 0).
+
+    Validated here, outside `jit` (`pushjax.InputError`). `sensor.num_samples(T)` is
+    the number of samples in `[0, T]`.
     """
 
     noise: Array
@@ -48,13 +52,13 @@ class AngleSensor(eqx.Module):
     def __init__(self, rate=2000.0, noise=0.5, offset=0.0):
         rate = float(rate)
         if not (math.isfinite(rate) and rate > 0):
-            raise ValueError(f"sensor.rate: must be a finite number > 0 Hz, got {rate!r}")
+            raise InputError(f"sensor.rate: must be a finite number > 0 Hz, got {rate!r}")
         noise = float(noise)
         if not (math.isfinite(noise) and noise >= 0):
-            raise ValueError(f"sensor.noise: must be a finite number >= 0 degrees, got {noise!r}")
+            raise InputError(f"sensor.noise: must be a finite number >= 0 degrees, got {noise!r}")
         offset = float(offset)
         if not math.isfinite(offset):
-            raise ValueError(f"sensor.offset: must be a finite number of degrees, got {offset!r}")
+            raise InputError(f"sensor.offset: must be a finite number of degrees, got {offset!r}")
         self.rate = rate
         self.noise = jnp.asarray(noise)
         self.offset = jnp.asarray(offset)
@@ -65,7 +69,15 @@ class AngleSensor(eqx.Module):
 
 
 def sample_times(sensor: AngleSensor, duration: float) -> Array:
-    """The sample times `t_k = k / f_s`, `k = 0 … K`, in `[0, duration]` (s)."""
+    """The sample times `t_k = k / f_s`, `k = 0 … K`, in `[0, duration]` (s).
+
+    **Arguments**
+
+    - `sensor`: the `AngleSensor` (its `rate` $f_s$, Hz).
+    - `duration`: the length of the recording, s (a Python number: the count is static).
+
+    **Returns** `(K + 1,)` times, s, with $K = \\lfloor T f_s \\rfloor$; `t_0 = 0`.
+    """
     k = np.arange(sensor.num_samples(duration), dtype=np.float64)
     return jnp.asarray(k / sensor.rate)
 
@@ -73,20 +85,16 @@ def sample_times(sensor: AngleSensor, duration: float) -> Array:
 def measure_angles(sensor: AngleSensor, finger_radius, s_true, key) -> Array:
     r"""Readings $\tilde s_k = s_k + r\,(\varphi_{\text{off}} + \sigma\xi_k)$, cm.
 
-    `s_true` `(K,)` is the true contact arc length at the sample times, `key` a JAX PRNG
-    key (one per trial: vmap over keys). Angles are converted from degrees.
+    **Arguments**
+
+    - `sensor`: the `AngleSensor` (noise σ and offset, degrees).
+    - `finger_radius`: $r$, cm.
+    - `s_true`: `(K,)` the true contact arc length at the sample times, cm.
+    - `key`: a JAX PRNG key (one per trial: vmap over keys).
+
+    **Returns** `(K,)` readings $\tilde s_k$, cm (angles are converted from degrees).
     """
     s_true = jnp.asarray(s_true, dtype=float)
     xi = jax.random.normal(key, s_true.shape, dtype=float)
     angle = jnp.deg2rad(sensor.offset + sensor.noise * xi)
     return s_true + finger_radius * angle
-
-
-def held_sample(times: Array, values: Array, t) -> Array:
-    """Zero-order hold: `values[k]` for `times[k] <= t < times[k+1]` (clamped at the ends).
-
-    `times` must be sorted (e.g. `sample_times`); the lookup is a binary search, exact
-    at the sample times.
-    """
-    k = jnp.searchsorted(times, t, side="right") - 1
-    return values[jnp.clip(k, 0, values.shape[0] - 1)]

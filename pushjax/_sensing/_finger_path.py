@@ -76,6 +76,7 @@ def push_from_positions(
     - `positions`: `(N, 2)` finger-centre positions, cm.
     - `tolerance`: largest allowed distance between the fitted and the recorded path, cm.
     - `max_segments`: largest number of constant-acceleration segments.
+    - `source`: the name used in error messages (a file name).
 
     **Returns** `(push, max_error)`: the `Push` (its segments cover `[0, t[-1] + h]`)
     and the largest distance of its path from the samples (cm). Raises
@@ -158,6 +159,13 @@ def canonical_push(push: Push, t) -> Push:
     it, and a profile that ends early gets an explicit zero-acceleration segment.
     Breakpoints within `1e-9 h` of a sample are put on it, as `push_from_positions`
     does. Positions and velocities before `t[-1] + h` are unchanged (up to that snap).
+
+    **Arguments**
+
+    - `push`: the `pushjax.Push` (e.g. a scenario's).
+    - `t`: `(N,)` uniform sample times from 0, s.
+
+    **Returns** the equivalent `Push`, whose segments end at `t[-1] + h`.
     """
     t = np.asarray(t, dtype=np.float64)
     duration = float(t[-1])

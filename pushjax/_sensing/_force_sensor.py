@@ -20,7 +20,7 @@ $$\mathrm{raw} = \operatorname{diag}(k)\,R(\delta)^\top f + b + \varepsilon,$$
 
 The force on the finger is the reaction to the force on the object,
 $f = -(f_n\,n + f_t\,T)$ with $n = (\cos\varphi, \sin\varphi)$, $T = Jn$ and
-$\varphi = s/r$ (MODEL.md; `Trajectory.f_n`, `Trajectory.f_t` are in dyn).
+$\varphi = s/r$ (docs: Model, "Forces"; `Trajectory.f_n`, `Trajectory.f_t` are in dyn).
 
 **Contact angle.** Undoing the sensor, $\hat f = R(\delta)\operatorname{diag}(k)^{-1}
 (\mathrm{raw} - b)$, and the contact angle is the direction of $-\hat f$:
@@ -39,6 +39,7 @@ import math
 import equinox as eqx
 import jax.numpy as jnp
 
+from .._errors import InputError
 from .._model._push import _vector
 from .._model._system import PushSystem
 from .._types import Array, ScalarLike, Vector2
@@ -76,20 +77,32 @@ class ForceSensor(eqx.Module):
         b = _vector(offset, "sensor.offset")
         k = _vector(gain, "sensor.gain")
         if not (k > 0).all():
-            raise ValueError(f"sensor.gain: both gains must be > 0, got {k.tolist()}")
+            raise InputError(f"sensor.gain: both gains must be > 0, got {k.tolist()}")
         try:
             delta = float(rotation)
         except (TypeError, ValueError):
-            raise ValueError(f"sensor.rotation: must be a number, got {rotation!r}") from None
+            raise InputError(f"sensor.rotation: must be a number, got {rotation!r}") from None
         if not math.isfinite(delta):
-            raise ValueError(f"sensor.rotation: must be finite, got {delta}")
+            raise InputError(f"sensor.rotation: must be finite, got {delta}")
         self.offset = jnp.asarray(b)
         self.rotation = jnp.asarray(delta)
         self.gain = jnp.asarray(k)
 
 
 def sensor_from_arrays(offset, rotation, gain) -> ForceSensor:
-    """A `ForceSensor` holding the given (possibly traced) arrays, without validation."""
+    """A `ForceSensor` holding the given (possibly traced) arrays, without validation.
+
+    For use inside traced code (e.g. a calibration's parameters), where the
+    constructor's checks cannot run.
+
+    **Arguments**
+
+    - `offset`: `(2,)` bridge offsets $b$, dyn.
+    - `rotation`: mounting rotation $\\delta$, rad.
+    - `gain`: `(2,)` bridge gains $k$ (dimensionless, > 0 is not checked).
+
+    **Returns** the `ForceSensor` (float64 fields).
+    """
     return eqx.tree_at(
         lambda sensor: (sensor.offset, sensor.rotation, sensor.gain),
         ForceSensor(),
@@ -105,8 +118,14 @@ def _rotation_matrix(angle) -> Array:
 def finger_force(system: PushSystem, s: ScalarLike, f_n: ScalarLike, f_t: ScalarLike) -> Vector2:
     r"""Contact force on the finger in the world frame, dyn: $f = -(f_n\,n + f_t\,T)$.
 
-    `s` is the finger arc length (cm, $\varphi = s/r$) and `f_n`, `f_t` the contact
-    force on the object along $n$ and $T$ in dyn, as in `pushjax.Trajectory`.
+    **Arguments**
+
+    - `system`: the `pushjax.PushSystem` (its finger radius $r$).
+    - `s`: the finger arc length, cm ($\varphi = s/r$).
+    - `f_n`, `f_t`: the contact force on the object along $n$ and $T$, dyn, as in
+      `pushjax.Trajectory`.
+
+    **Returns** `(2,)` the force on the finger, dyn, world frame.
     """
     phi = jnp.asarray(s, dtype=float) / system.finger_radius
     n = jnp.stack([jnp.cos(phi), jnp.sin(phi)])
@@ -117,8 +136,13 @@ def finger_force(system: PushSystem, s: ScalarLike, f_n: ScalarLike, f_t: Scalar
 def sensor_reading(sensor: ForceSensor, force: Vector2) -> Vector2:
     r"""Noise-free raw reading, dyn: $\operatorname{diag}(k)\,R(\delta)^\top f + b$.
 
-    `force` is the contact force on the finger in the world frame (dyn), see
-    `finger_force`.
+    **Arguments**
+
+    - `sensor`: the `ForceSensor` ($b$, $\delta$, $k$).
+    - `force`: `(2,)` the contact force on the finger in the world frame, dyn (see
+      `finger_force`).
+
+    **Returns** `(2,)` the raw bridge readings, dyn.
     """
     body = _rotation_matrix(sensor.rotation).T @ jnp.asarray(force, dtype=float)
     return sensor.gain * body + sensor.offset
@@ -129,6 +153,13 @@ def sensor_force(sensor: ForceSensor, raw: Vector2) -> Vector2:
 
     $\hat f = R(\delta)\operatorname{diag}(k)^{-1}(\mathrm{raw} - b)$, the inverse of
     `sensor_reading`.
+
+    **Arguments**
+
+    - `sensor`: the `ForceSensor`.
+    - `raw`: `(2,)` raw bridge readings, dyn.
+
+    **Returns** `(2,)` the force on the finger, dyn, world frame.
     """
     body = (jnp.asarray(raw, dtype=float) - sensor.offset) / sensor.gain
     return _rotation_matrix(sensor.rotation) @ body
@@ -147,6 +178,14 @@ def contact_angle(sensor: ForceSensor, raw: Vector2, reference: ScalarLike = 0.0
 
     With no force ($\hat f = 0$) the direction is undefined: the angle is then
     `reference`, with zero derivatives.
+
+    **Arguments**
+
+    - `sensor`: the `ForceSensor`.
+    - `raw`: `(2,)` raw bridge readings, dyn.
+    - `reference`: an angle near the expected one, rad (default 0).
+
+    **Returns** the contact angle, rad (a scalar).
     """
     f = sensor_force(sensor, raw)
     reference = jnp.asarray(reference, dtype=float)

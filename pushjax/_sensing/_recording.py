@@ -25,8 +25,9 @@ from pathlib import Path
 
 import numpy as np
 
+from .._errors import InputError
+
 __all__ = [
-    "MIN_SAMPLES",
     "RECORDING_COLUMNS",
     "Recording",
     "RecordingError",
@@ -36,6 +37,11 @@ __all__ = [
 ]
 
 RECORDING_COLUMNS = ("t", "finger_x", "finger_y", "raw_x", "raw_y")
+"""The columns a recording CSV must have, in this order when pushjax writes one.
+
+`t` (s), `finger_x`, `finger_y` (finger centre, cm, world frame), `raw_x`, `raw_y`
+(raw bridge readings, dyn).
+"""
 
 #: Fewest samples a recording may have.
 MIN_SAMPLES = 20
@@ -44,8 +50,13 @@ MIN_SAMPLES = 20
 UNIFORM_TOLERANCE = 1e-6
 
 
-class RecordingError(ValueError):
-    """A recording that cannot be used; the message is one line naming the file."""
+class RecordingError(InputError):
+    """A recording that cannot be used; the message is one line naming the file.
+
+    Raised by `read_recording`, `check_recording`, `pushjax.push_from_positions` and
+    `pushjax.calibrate`; a subclass of `pushjax.InputError` (and `ValueError`). The
+    `pushjax` command prints it as one line and exits with code 2.
+    """
 
 
 @dataclass(frozen=True)
@@ -75,7 +86,19 @@ class Recording:
 
 
 def check_recording(t, finger, raw, source: str = "<recording>") -> Recording:
-    """Validate arrays as a recording (see the module docstring); returns a `Recording`."""
+    """Validate arrays as a recording (see the module docstring).
+
+    **Arguments**
+
+    - `t`: `(N,)` sample times, s: finite, strictly increasing, uniformly spaced,
+      `N >= MIN_SAMPLES` (20).
+    - `finger`: `(N, 2)` finger-centre positions, cm.
+    - `raw`: `(N, 2)` raw bridge readings, dyn.
+    - `source`: the name used in error messages (a file name).
+
+    **Returns** a `Recording` with `t` shifted to start at 0. Raises `RecordingError`,
+    one line naming `source` and the sample, when a check fails.
+    """
     t = np.asarray(t, dtype=np.float64)
     finger = np.asarray(finger, dtype=np.float64)
     raw = np.asarray(raw, dtype=np.float64)
@@ -113,7 +136,19 @@ def check_recording(t, finger, raw, source: str = "<recording>") -> Recording:
 
 
 def read_recording(path) -> Recording:
-    """Read and validate a recording CSV (module docstring); raises `RecordingError`."""
+    """Read and validate a recording CSV.
+
+    **Arguments**
+
+    - `path`: the CSV file: a header row with at least the `RECORDING_COLUMNS`
+      (`t, finger_x, finger_y, raw_x, raw_y`: s, cm, cm, dyn, dyn) in any order, other
+      columns ignored, `#` lines kept as comments.
+
+    **Returns** a `Recording` (`t` from 0; `source` is the path, `comments` the `#`
+    lines). Raises `RecordingError`, one line naming the file and the line or column,
+    for an unreadable file, missing or duplicate columns, a non-numeric or non-finite
+    value, or the checks of `check_recording`.
+    """
     path = Path(path)
     source = str(path)
     try:
@@ -172,7 +207,16 @@ def read_recording(path) -> Recording:
 
 
 def write_recording(path, recording: Recording, comments=()) -> None:
-    """Write a recording as CSV (17 significant digits, so it reads back exactly)."""
+    """Write a recording as CSV (17 significant digits, so it reads back exactly).
+
+    **Arguments**
+
+    - `path`: the file to write (overwritten).
+    - `recording`: the `Recording`; its own `comments` are written first, as `#` lines.
+    - `comments`: more comment lines (strings, without the `#`).
+
+    **Returns** `None`. The columns are `RECORDING_COLUMNS`, in that order.
+    """
     with open(path, "w", newline="") as f:
         for line in (*recording.comments, *comments):
             f.write(f"# {line}\n")
