@@ -1,7 +1,7 @@
 r"""A NumPy/SciPy implementation of one GHO trial: the reference of `benchmarks/table1.py`.
 
 It shares no code with pushjax. The geometry is recomputed with NumPy, support
-friction is evaluated from the same closed forms (MODEL.md) and fan Gauss rule, and
+friction is evaluated from the same closed forms (docs: Model) and fan Gauss rule, and
 the derivatives the observer needs come from:
 
 - the instantaneous-centre integrals $G(c)$, $H(c)$ are differentiated to second order
@@ -145,7 +145,7 @@ def _abs(x: _Jet2) -> _Jet2:
 
 
 def _gh_terms(c0, a, b):
-    """Jets of (G_x, G_y, H) summed over the fan triangles (c, a_k, b_k) (MODEL.md)."""
+    """Jets of (G_x, G_y, H) over the fan triangles (c, a_k, b_k) (docs: Model, friction)."""
     cx = _Jet2(np.full(len(a), c0[0]), np.tile([1.0, 0.0], (len(a), 1)), np.zeros((len(a), 2, 2)))
     cy = _Jet2(np.full(len(a), c0[1]), np.tile([0.0, 1.0], (len(a), 1)), np.zeros((len(a), 2, 2)))
     length = np.linalg.norm(b - a, axis=1)
@@ -176,7 +176,7 @@ def _gh_terms(c0, a, b):
 
 
 def _friction_body(geo: _Geometry, v, w, mu):
-    """Support friction (F_x, F_y, τ) per unit mass, as MODEL.md (closed form / quadrature)."""
+    """Support friction (F_x, F_y, τ) per unit mass, as the Model page (closed form, quadrature)."""
     speed2 = float(v @ v)
     if speed2 == 0.0 and w == 0.0:
         return np.zeros(3)

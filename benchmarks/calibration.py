@@ -22,7 +22,8 @@ Rows:
 
 Run `python benchmarks/calibration.py` (the target case; about 10 min on 2 CPU cores)
 or `--quick` (4 pushes of 0.5 s at 400 Hz). The table is printed and written to
-`--out` (default `results/calibration_benchmark.txt`, and `.json` beside it).
+`--out` (default `results/calibration_benchmark.txt`, and `.json` beside it), and as a
+page of the documentation site, `docs/results/calibration.md`.
 """
 
 from __future__ import annotations
@@ -41,6 +42,9 @@ import numpy as np
 from scipy.optimize import least_squares
 
 import pushjax
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _results_page import table, write_page  # noqa: E402
 
 HEPTAGON = [[0.0, 0.0], [6.0, 0.0], [7.0, 2.5], [5.5, 5.0], [2.5, 5.5], [-0.5, 4.0], [-1.0, 1.5]]
 TRUE_OFFSET = np.array([-500.0, 300.0])
@@ -234,7 +238,63 @@ def main(argv=None) -> int:
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(text + "\n")
     out.with_suffix(".json").write_text(json.dumps(report, indent=2) + "\n")
+    _write_results_page(report)
     return 0
+
+
+def _write_results_page(report):
+    case = report["case"]
+    rows = [
+        [
+            r["method"],
+            r["offset"][0],
+            r["offset"][1],
+            r["offset_error"],
+            r["offset_error_pct"],
+            r["rotation_deg"],
+            r["rotation_error_deg"],
+            r["rotation_stderr_deg"],
+        ]
+        for r in report["rows"]
+    ]
+    header = [
+        "method",
+        "b_x",
+        "b_y",
+        "|b err| (dyn)",
+        "% of |b|",
+        "δ (°)",
+        "δ err (°)",
+        "δ s.e. (°)",
+    ]
+    truth = report["truth"]
+    summary = (
+        f"{case['pushes']} pushes of {case['duration_s']} s at {case['rate_hz']:g} Hz "
+        f"(seed {case['seed']}); true b = ({truth['offset'][0]:g}, {truth['offset'][1]:g}) "
+        f"dyn, δ = {truth['rotation_deg']}°; bridge noise {report['noise_dyn']:.1f} dyn, "
+        f"{report['angle_scatter_deg']:.3f}° of angle scatter; the uncorrected sensor is off "
+        f"by {report['uncorrected_bias_deg'][0]:.2f}–{report['uncorrected_bias_deg'][1]:.2f}°. "
+        "`pushjax` estimates u₀ too; `oracle` knows the true forces (SciPy least squares)."
+    )
+    details = [
+        [
+            "target (|δ err| < 0.1°, |b err| < 5% of |b|)",
+            "met" if report["target_met"] else "NOT met",
+        ],
+        ["largest u₀ error (cm)", report["contacts_max_error_cm"]],
+        ["largest u₀ error (standard errors)", report["contacts_max_error_stderrs"]],
+        ["noise estimate σ̂ (dyn)", report["noise_estimate_dyn"]],
+        ["iterations, evaluations", f"{report['iterations']}, {report['evaluations']}"],
+        ["converged", report["converged"]],
+        ["wall: record, including compilation (s)", report["record_wall_s"]],
+        ["wall: calibrate (s)", report["calibrate_wall_s"]],
+    ]
+    write_page(
+        "calibration",
+        "Force-sensor calibration from pushes",
+        [("Estimates", table(header, rows)), ("Details", table(["measure", "value"], details))],
+        summary=summary,
+    )
 
 
 if __name__ == "__main__":

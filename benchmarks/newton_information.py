@@ -10,7 +10,8 @@ s, `J = ∂s(t_i)/∂x(t0)` from `jax.jacfwd` through the window solve). The sta
 deviation `σ [(JᵀJ)⁻¹]^{1/2}` of any unbiased estimate from that window alone is printed
 for `u` (cm) and `ω` (rad/s), for the full window state (the moving window) and, at
 t0 = 0, for `u₀` alone with `s₀` (the initial-pose problem, at rest relative to the
-finger). Written to `DIR/bench_newton_information.json` and `.txt`.
+finger). Written to `DIR/bench_newton_information.json` and `.txt`, and as a page of the
+documentation site, `docs/results/newton_information.md`.
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import sys
 from pathlib import Path
 
 import jax
@@ -26,6 +28,9 @@ import numpy as np
 
 import pushjax
 from pushjax._estimators._newton import rest_state, window_residual
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _results_page import table, write_page  # noqa: E402
 
 
 def _std(jac, sigma):
@@ -111,6 +116,42 @@ def main(argv=None):
     print(text)
     (out / "bench_newton_information.json").write_text(json.dumps(rows, indent=2))
     (out / "bench_newton_information.txt").write_text(text + "\n")
+    write_page(
+        "newton_information",
+        "Newton estimator: the Cramér–Rao bound of one window",
+        [
+            (
+                "Standard deviation of an unbiased estimate",
+                table(
+                    [
+                        "contact",
+                        "window (s)",
+                        "u₀ (cm)",
+                        "t₀ (s)",
+                        "problem",
+                        "std u (cm)",
+                        "std ω (rad/s)",
+                    ],
+                    [
+                        [
+                            r["contact"],
+                            r["window"],
+                            r["u0"],
+                            r["t0"],
+                            r["problem"],
+                            r["std_u"],
+                            r["std_omega"],
+                        ]
+                        for r in rows
+                    ],
+                ),
+            )
+        ],
+        summary=f"Sensor noise {args.noise}° per sample at 2000 Hz on a 1 cm finger; Table "
+        "1's object and push (5 cm/s north, no acceleration), starting at rest relative to "
+        "the finger. `window state`: the full state at the window start; `initial pose`: "
+        "u₀ and s₀ alone at t₀ = 0.",
+    )
     return 0
 
 

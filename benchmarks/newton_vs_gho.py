@@ -20,8 +20,9 @@ same tolerance for all), mean and median convergence time, the RMS error |û - u
 the last third of the trials that converged and (`rms_all`) over every trial whose
 plant stayed valid, and, for the Newton estimator, the initial-pose error. Wall
 times per trial, compile included, are printed as the ratio Newton / GHO. The table is
-written to `DIR/bench_newton.json` and `.txt`. The load average is recorded: timings on a
-shared machine are upper bounds.
+written to `DIR/bench_newton.json` and `.txt`, and as a page of the documentation site,
+`docs/results/newton_vs_gho.md`. The load average is recorded: timings on a shared
+machine are upper bounds.
 """
 
 from __future__ import annotations
@@ -29,6 +30,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import sys
 import time
 from pathlib import Path
 
@@ -43,6 +45,9 @@ from jax.sharding import Mesh, PartitionSpec  # noqa: E402
 
 import pushjax  # noqa: E402
 from pushjax._experiments._newton_trial import _trial  # noqa: E402
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _results_page import table, write_page  # noqa: E402
 
 
 @eqx.filter_jit
@@ -216,7 +221,61 @@ def main(argv=None):
     (out / "bench_newton.json").write_text(json.dumps(report, indent=2, default=str))
     (out / "bench_newton.txt").write_text(text + "\n")
     print(f"wrote {out}/bench_newton.json and .txt")
+    _write_results_page(report, args)
     return 0
+
+
+def _write_results_page(report, args):
+    header = [
+        "row",
+        "contact",
+        "a_F",
+        "λ",
+        "sensor",
+        "estimator",
+        "ok",
+        "mean t (s)",
+        "median t (s)",
+        "rms ok (cm)",
+        "rms all (cm)",
+        "pose err (cm)",
+        "diverged",
+        "left edge",
+        "singular",
+        "failed",
+    ]
+    rows = [
+        [
+            r["row"],
+            r["contact"],
+            r["a_F"],
+            r["lambda"],
+            r["sensor"],
+            r["estimator"],
+            f"{r['successes']}/{r['tests']}",
+            r.get("mean_time"),
+            r.get("median_time"),
+            r.get("rms_error_converged"),
+            r.get("rms_all"),
+            r.get("pose_error_median"),
+            r.get("diverged"),
+            r.get("left_edge"),
+            r.get("singular"),
+            r.get("failed"),
+        ]
+        for r in sorted(report["rows"], key=lambda r: (r["row"], r["sensor"], r["estimator"]))
+    ]
+    walls = table(["run", "wall (s) or ratio"], list(report["wall_s"].items()))
+    write_page(
+        "newton_vs_gho",
+        "Newton estimator against the GHO observer",
+        [("Per row and estimator", table(header, rows)), ("Wall time", walls)],
+        summary=f"{args.trials} trials per Table 1 row (rows {args.rows}), exact and with "
+        f"the contact-angle sensor ({args.noise}° noise, {args.offset}° offset, 2000 Hz). "
+        "`gho`: the GHO observer; `newton`: the Newton estimator with the initial-pose "
+        "solve; `zimmer`: the moving window alone, started from the GHO's û₀. Wall times "
+        "include compilation; the ratio rows are Newton / GHO per trial.",
+    )
 
 
 if __name__ == "__main__":

@@ -9,7 +9,7 @@ velocities <= 10 cm/s.
 - **pushjax**: `jax.jit(jax.vmap(...))` of `pushjax.observability_codistribution`
   and `pushjax.observability_rank` (scaled SVD), in one program. Compile time is
   reported apart from the run time.
-- **reference**: sympy builds the same system from MODEL.md's equations, its Lie
+- **reference**: sympy builds the same system from the Model page's equations, its Lie
   derivatives and their Jacobian symbolically, and `sympy.lambdify` (numpy, with
   common-subexpression elimination) evaluates the matrix on the same states; numpy's
   batched SVD gives the singular values and the rank with the same scaling and
@@ -18,7 +18,8 @@ velocities <= 10 cm/s.
 Both evaluate in chunks of `--chunk` states (default 10⁴) to bound memory. Printed:
 times, the speed ratio (reference / pushjax), the largest absolute and relative
 matrix difference, the largest difference of normalised singular values, and rank
-agreement. Results go to `--out` (default `benchmarks/results/observability.txt`).
+agreement. Results go to `--out` (default `benchmarks/results/observability.txt`) and to
+a page of the documentation site, `docs/results/observability.md`.
 
 Run: `python benchmarks/observability.py` (or `--states 10000` for a quick run).
 """
@@ -28,6 +29,7 @@ from __future__ import annotations
 import argparse
 import itertools
 import platform
+import sys
 import time
 from pathlib import Path
 
@@ -39,9 +41,12 @@ import sympy as sp
 import pushjax
 from pushjax import PAPER_HEPTAGON
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _results_page import table, write_page  # noqa: E402
+
 
 def sympy_reference(r, d, rho, order):
-    """Lambdified (states -> (R, 6) codistribution) of MODEL.md's μ = 0 system."""
+    """Lambdified (states -> (R, 6) codistribution) of the Model page's μ = 0 system."""
     x = sp.symbols("s u omega v_T v_FT v_FN", real=True)
     s, u, w, vT, vFT, vFN = x
     D = u**2 + rho**2
@@ -174,6 +179,45 @@ def main():
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(text + "\n")
     print(f"-> {out}")
+    write_page(
+        "observability",
+        "Observability codistribution: pushjax against sympy",
+        [
+            (
+                "Times",
+                table(
+                    ["step", "time (s)", "states/s"],
+                    [
+                        ["pushjax compile", t_compile, None],
+                        ["pushjax run (matrix + rank)", t_jax, n / t_jax],
+                        ["sympy build + lambdify", t_build, None],
+                        ["sympy run (matrix + rank)", t_ref, n / t_ref],
+                    ],
+                ),
+            ),
+            (
+                "Agreement",
+                table(
+                    ["measure", "value"],
+                    [
+                        ["speed ratio (sympy run / pushjax run)", t_ref / t_jax],
+                        ["largest |difference| of the matrices", abs_diff],
+                        ["largest difference relative to 1 + |entry|", rel_diff],
+                        ["largest difference of normalised singular values", sv_diff],
+                        ["states where the ranks agree", f"{rank_agree} of {n}"],
+                        [
+                            "pushjax ranks",
+                            ", ".join(f"{k}: {c}" for k, c in enumerate(np.bincount(ranks)) if c),
+                        ],
+                    ],
+                ),
+            ),
+        ],
+        summary=f"The frictionless 6-state system (μ = 0, corrected drift) on the demo "
+        f"heptagon: the codistribution of all words of length ≤ {args.order} "
+        f"({shape[0]} × {shape[1]}) and its scaled rank at {n} random states, in chunks of "
+        f"{chunk}; sympy {sp.__version__} lambdified (numpy, CSE) as the reference.",
+    )
 
 
 if __name__ == "__main__":

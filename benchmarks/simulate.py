@@ -1,6 +1,6 @@
 """Throughput of batched `pushjax.simulate` against SciPy, at matched accuracy.
 
-The scene is paper-like (MODEL.md, "The experiments to reproduce"): a 7-gon pushed on
+The scene is paper-like (docs: Model, "The paper's experiments"): a 7-gon pushed on
 edge 0 by a finger of radius 1 cm, support friction μ = 0.3, the finger at 5 cm/s
 north and accelerating at 10 cm/s² north for the first 0.5 s, for 1.5 s. The contact
 starts at rest relative to the finger, at u₀ drawn uniformly (seeded) in the middle
@@ -26,7 +26,8 @@ For each code, the loosest tolerance on a grid whose `u` error is below
 
 Run `python benchmarks/simulate.py` (full sizes 1, 100, 10 000) or `--quick` for a
 smoke run; `--profile` adds measurements of what bounds pushjax's speed. Results go to
-`--out` (default `benchmarks/results/`) as `simulate.json` and `simulate.txt`.
+`--out` (default `benchmarks/results/`) as `simulate.json` and `simulate.txt`, and to a
+page of the documentation site, `docs/results/simulate.md`.
 """
 
 from __future__ import annotations
@@ -47,6 +48,8 @@ import numpy as np
 import pushjax
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _results_page import table as md_table  # noqa: E402
+from _results_page import write_page  # noqa: E402
 from _scipy_reference import NumpyPushModel, dense_u  # noqa: E402
 
 VERTICES = [[0, 0], [6, 0], [7, 2.5], [5.5, 5], [2.5, 5.5], [-0.5, 4], [-1, 1.5]]
@@ -92,9 +95,10 @@ def _source_version() -> dict:
         info["dirty"] = bool(dirty.strip())
     except (OSError, subprocess.SubprocessError):
         pass
-    for name in ("_simulate.py", "_dynamics.py", "_friction.py"):
-        data = (root / name).read_bytes()
-        info[name] = hashlib.sha256(data).hexdigest()[:12]
+    for name in ("_simulation/_simulate.py", "_model/_dynamics.py", "_model/_friction.py"):
+        path = root / name
+        if path.is_file():  # (older layouts kept the modules flat)
+            info[name] = hashlib.sha256(path.read_bytes()).hexdigest()[:12]
     return info
 
 
@@ -333,7 +337,7 @@ def _best_time(fn, *a, repeats=3) -> tuple[float, float]:
 
 def _friction_costs(system, n):
     """Cost per evaluation of support friction and its parts, batched over n velocities."""
-    from pushjax import _friction
+    from pushjax._model import _friction
 
     poly = system.polygon
     rng = np.random.default_rng(0)
@@ -368,28 +372,16 @@ def _inner_solves(system, push, tol):
     folded event and controller; returns the Tsit5 steps of each segment.
     """
     import diffrax
-    import optimistix as optx
 
-    from pushjax import _simulate
-    from pushjax._simulation._simulate import _violations
-
-    # simulate's own event root finder where it has one (it must not raise on lanes
-    # of a vmapped batch that have no event).
-    bisection = getattr(_simulate, "_EventBisection", None)
-    if bisection is None:
-        root_finder = optx.Bisection(rtol=1e-14, atol=1e-13, expand_if_necessary=True)
-    else:
-        root_finder = bisection(rtol=1e-14, atol=1e-13)
+    from pushjax._simulation._events import segment_event
+    from pushjax._simulation._simulate import IDLE_SPAN
+    from pushjax._simulation._solve import solve_fixed_mode
 
     def field(t, y, args):
         mode, t_seg, v_seg, a_seg = args
         return pushjax.mode_vector_field(system, mode, y, v_seg + a_seg * (t - t_seg), a_seg)[0]
 
-    def event_fn(t, y, args, **kwargs):
-        mode, t_seg, v_seg, a_seg = args
-        return jnp.max(_violations(system, mode, y, v_seg + a_seg * (t - t_seg), a_seg))
-
-    event = diffrax.Event(event_fn, root_finder=root_finder, direction=True)
+    event = segment_event(system)
     bounds = [0.0, float(pushjax.jump_times(push)[0]), DURATION]
 
     def one(x0):
@@ -400,19 +392,17 @@ def _inner_solves(system, push, tol):
             # As simulate: velocity at the segment start, acceleration at its midpoint.
             v_seg = pushjax.finger_motion(push, t0)[1]
             a_seg = pushjax.finger_motion(push, 0.5 * (t0 + t1))[2]
-            sol = diffrax.diffeqsolve(
+            sol = solve_fixed_mode(
                 diffrax.ODETerm(field),
-                diffrax.Tsit5(),
-                t0,
-                jnp.where(stopped, t0 + 1e-9, t1),
-                None,
                 y,
+                t0,
+                jnp.where(stopped, t0 + IDLE_SPAN, t1),
                 args=(mode, t0, v_seg, a_seg),
-                saveat=diffrax.SaveAt(t1=True),
-                stepsize_controller=diffrax.PIDController(rtol=tol, atol=tol),
+                save_t1=True,
+                rtol=tol,
+                atol=tol,
                 event=event,
                 max_steps=4096,
-                throw=False,
             )
             steps.append(jnp.where(stopped, 0, sol.stats["num_steps"]))
             stopped = stopped | (sol.result == diffrax.RESULTS.event_occurred)
@@ -618,6 +608,77 @@ def main(argv=None):
     (out_dir / "simulate.json").write_text(json.dumps(results, indent=1, default=float))
     (out_dir / "simulate.txt").write_text(text + "\n")
     log(f"wrote {out_dir / 'simulate.json'} and {out_dir / 'simulate.txt'}")
+    _write_results_page(results)
+
+
+def _write_results_page(results) -> None:
+    sections = []
+    for name, res in results["contacts"].items():
+        acc, sp = res["accuracy"], res["scipy"]
+        best = max(sp.values(), key=lambda r: r["throughput_cpu"])
+        codes = ["pushjax", *sp]
+        accuracy = md_table(
+            ["code", "tolerance", "max |u - u_ref| (cm)", "max |t_end - ref| (s)", "push-s/s"],
+            [
+                [
+                    c,
+                    f"{acc['chosen_tolerance'][c]:.0e}",
+                    acc["errors_at_chosen"][c]["u_error"],
+                    acc["errors_at_chosen"][c]["end_time_error"],
+                    None if c == "pushjax" else sp[c]["throughput"],
+                ]
+                for c in codes
+            ],
+        )
+        runs = md_table(
+            [
+                "N",
+                "compile (s)",
+                "wall (s)",
+                "CPU (s)",
+                "push-s/s",
+                "per CPU-s",
+                f"× SciPy {best['method']} (wall)",
+                "× (CPU)",
+                "outcomes",
+            ],
+            [
+                [
+                    r["N"],
+                    r["compile_s"],
+                    r["wall_s"],
+                    r["cpu_s"],
+                    r["throughput"],
+                    r["throughput_cpu"],
+                    r["throughput"] / best["throughput"],
+                    r["throughput_cpu"] / best["throughput_cpu"],
+                    ", ".join(f"{k} {v}" for k, v in r["outcomes"].items() if v),
+                ]
+                for r in res["pushjax"]
+            ],
+        )
+        body = f"Matched accuracy (each code at its loosest passing tolerance):\n\n{accuracy}"
+        body += f"\n\nBatched `pushjax.simulate`:\n\n{runs}"
+        profile = res.get("profile")
+        if profile:
+            scalars = [[k, v] for k, v in profile.items() if isinstance(v, int | float)]
+            body += "\n\nWhat bounds it:\n\n" + md_table(["measure", "value"], scalars)
+        sections.append((f"{name.capitalize()} contact", body))
+    scene = results["scene"]
+    write_page(
+        "simulate",
+        "Batched simulation against SciPy",
+        sections,
+        summary=(
+            f"N vmapped pushes of {scene['duration']} s (the heptagon, support μ = "
+            f"{scene['support_mu']}, finger at 5 cm/s north accelerating 10 cm/s² for 0.5 s) "
+            "against a SciPy `solve_ivp` port of the same model "
+            "(`benchmarks/_scipy_reference.py`), each at the loosest tolerance whose error "
+            f"in u is below {results['target_error_cm']:g} cm against DOP853 at 1e-13. "
+            "push-s/s: simulated push-seconds (each trial up to its end) per wall-second; "
+            "per CPU-s: per CPU-second of this process, less sensitive to other load."
+        ),
+    )
 
 
 if __name__ == "__main__":

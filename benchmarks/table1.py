@@ -16,8 +16,9 @@ Measures, in one run:
 - a profile of what bounds the run: steps per trial, and the cost of one observer
   right-hand side (friction jet, Lie derivatives) against one plant evaluation.
 
-Ratios are printed and written to `DIR/bench_table1.json` and `.txt`. The machine's
-load average is recorded too: timings on a shared machine are upper bounds.
+Ratios are printed and written to `DIR/bench_table1.json` and `.txt`, and as a page of
+the documentation site, `docs/results/table1.md`. The machine's load average is
+recorded too: timings on a shared machine are upper bounds.
 """
 
 from __future__ import annotations
@@ -42,6 +43,7 @@ from pushjax import PAPER_HEPTAGON  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).parent))
 from _gho_reference import ReferenceModel, reference_trial  # noqa: E402
+from _results_page import table, write_page  # noqa: E402
 
 PAPER_SECONDS_PER_SIMULATED_SECOND = {"rolling": 100.0, "frictionless": 600.0}
 
@@ -299,6 +301,142 @@ def main(argv=None):
     (out / "bench_table1.txt").write_text(text + "\n")
     (out / "bench_table1.json").write_text(json.dumps(report, indent=2, default=float))
     print(f"wrote {out}/bench_table1.json, bench_table1.txt")
+    _write_results_page(report)
+
+
+_COUNT_KEYS = (
+    "diverged",
+    "left_edge",
+    "separated",
+    "singular",
+    "failed",
+    "near_singular",
+    "cone_broken",
+)
+
+
+def _count_rows(counts):
+    rows = []
+    for c in counts:
+        paper = next(
+            r
+            for r in pushjax.PAPER_TABLE1
+            if r.contact == c["contact"] and r.a_F == c["a_F"] and r.lam == c["lambda"]
+        )
+        rows.append(
+            [
+                c["contact"],
+                c["a_F"],
+                c["lambda"],
+                f"{paper.paper_successes} ({paper.paper_mean_time:.2f})",
+                f"{c['successes']}/{c['tests']}"
+                + ("" if c.get("mean_time") is None else f" ({c['mean_time']:.2f})"),
+                *(c.get(k) for k in _COUNT_KEYS),
+            ]
+        )
+    return rows
+
+
+def _write_results_page(report):
+    t = report["table1"]
+    header = ["contact", "a_F (cm/s²)", "λ", "paper ok (t s)", "pushjax ok (t s)", *_COUNT_KEYS]
+    sections = [
+        (
+            "Table 1 (plain GHO inverse, exact measurements, seed 0)",
+            table(header, _count_rows(t["counts"])),
+        ),
+        (
+            "Speed",
+            table(
+                ["measure", "value"],
+                [
+                    ["Table 1, 180 trials: compile (s)", t["compile_s"]],
+                    ["Table 1, 180 trials: wall after compile (s)", t["wall_after_compile_s"]],
+                    *([f"mean solver steps per trial, {c}", v] for c, v in t["mean_steps"].items()),
+                    *(
+                        [f"throughput at {r['trials']} trials (trials/s)", r["trials_per_s"]]
+                        for r in report["throughput"]
+                    ),
+                ],
+            ),
+        ),
+        (
+            "Against the SciPy reference and the paper",
+            "The SciPy reference is `benchmarks/_gho_reference.py` (SymPy-derived observer "
+            "map, NumPy friction jets, `solve_ivp` RK45 at the same tolerances), on a few "
+            "of the same trials. The paper reports 100 s (rolling) and 600 s "
+            "(frictionless) of computer time per simulated second.\n\n"
+            + table(
+                [
+                    "contact",
+                    "pushjax s per simulated s",
+                    "SciPy s per simulated s",
+                    "speed-up vs SciPy (trials/s)",
+                    "speed-up vs the paper",
+                ],
+                [
+                    [
+                        c,
+                        r["pushjax_s_per_simulated_s"],
+                        r["scipy_s_per_simulated_s"],
+                        r["speedup_vs_scipy_trials_per_s"],
+                        r["speedup_vs_paper"],
+                    ]
+                    for c, r in report["ratios"].items()
+                ],
+            )
+            + "\n\n"
+            + table(
+                ["contact", "trial", "SciPy outcome", "pushjax outcome", "SciPy wall (s)"],
+                [
+                    [c, r["trial"], r["outcome_scipy"], r["outcome_pushjax"], r["wall_s"]]
+                    for c, info in report["scipy"].items()
+                    for r in info["runs"]
+                ],
+            ),
+        ),
+    ]
+    check = report.get("tolerance_check")
+    if check:
+        tighter = check["rtol_atol"][1]
+        sections.append(
+            (
+                f"Solver convergence: rtol = atol = 1e-8 against {tighter:g}",
+                "Each cell is the count at the default tolerance | at the tighter one.\n\n"
+                + table(
+                    ["contact", "a_F", "λ", "successes", *_COUNT_KEYS],
+                    [
+                        [
+                            a["contact"],
+                            a["a_F"],
+                            a["lambda"],
+                            *(f"{a.get(k)} | {b.get(k)}" for k in ("successes", *_COUNT_KEYS)),
+                        ]
+                        for a, b in zip(
+                            check["counts_default"], check["counts_tighter"], strict=True
+                        )
+                    ],
+                ),
+            )
+        )
+    profile = report["rhs_profile_s_per_state"]
+    parts = sorted({k for v in profile.values() for k in v})
+    sections.append(
+        (
+            "What bounds it: µs per state of one evaluation, vmapped",
+            table(
+                ["contact", *parts],
+                [[c, *(1e6 * v[k] for k in parts)] for c, v in profile.items()],
+            ),
+        )
+    )
+    write_page(
+        "table1",
+        "Table 1: counts and speed",
+        sections,
+        summary="The paper's six Table 1 rows, 30 trials each, as `pushjax table1` runs them; "
+        "then the same trials' speed against a SciPy port and the paper.",
+    )
 
 
 if __name__ == "__main__":

@@ -15,11 +15,12 @@ order that gave full rank), and the state where it occurs.
 for u at five points of the edge and w = v_T - v_FT ∈ {±V, ±V/2} (v_FT = 0,
 v_FN = -V, the finger pushing along N), the values of ω in |ω| <= 4V/ρ where the
 determinant of the scaled ∂Φ/∂x changes sign. For μ = 0 they are compared with the
-closed form det ∝ ω² Q(u, ω, w) (the README, "Observability"): singular at ω = 0 (a
-double root, no sign change) and on the two cones w = λ±(u) ω (in brackets). Also
+closed form det ∝ ω² Q(u, ω, w) (docs: Observability, "The GHO map"): singular at
+ω = 0 (a double root, no sign change) and on the two cones w = λ±(u) ω (in brackets). Also
 the GHO rank at ω = 0, v_T = v_FT, where the paper's pushes start.
 
-Results go to `--out` (default `benchmarks/results/theorem3.txt`).
+Results go to `--out` (default `benchmarks/results/theorem3.txt`) and to a page of the
+documentation site, `docs/results/theorem3.md`.
 Run: `python benchmarks/theorem3.py` (`--quick` for a smoke run).
 """
 
@@ -28,6 +29,7 @@ from __future__ import annotations
 import argparse
 import functools
 import math
+import sys
 import time
 from pathlib import Path
 
@@ -37,6 +39,9 @@ import numpy as np
 
 import pushjax
 from pushjax import PAPER_HEPTAGON
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _results_page import code, table, write_page  # noqa: E402
 
 POLYGONS = {
     "heptagon (demo)": PAPER_HEPTAGON,
@@ -77,7 +82,7 @@ def single_report(order):
     return jax.jit(lambda m, x: pushjax.observability_report(m, x, order))
 
 
-def survey_codistribution(name, vertices, mu, drift, n, lines):
+def survey_codistribution(name, vertices, mu, drift, n, lines, records=None):
     system = pushjax.PushSystem(vertices, edge=0, finger_radius=1.0, support_mu=mu)
     model = pushjax.frictionless_contact_system(system, drift=drift)
     states = sample_states(system, n, seed=1)
@@ -118,6 +123,19 @@ def survey_codistribution(name, vertices, mu, drift, n, lines):
         f"edge u in [{float(system.u_lo):.4g}, {float(system.u_hi):.4g}]  ({elapsed:.0f} s)"
     )
     print("\n".join(lines[-2:]), flush=True)
+    if records is not None:
+        records.append(
+            {
+                "polygon": name,
+                "mu": mu,
+                "drift": drift,
+                "states": len(states),
+                "deficient_order3": int(deficient.size),
+                "final_ranks": {int(k): int(c) for k, c in enumerate(np.bincount(final_rank)) if c},
+                "min_nsv": float(final_nsv[worst]),
+                "where": where,
+            }
+        )
     return bool(np.all(final_rank == 6))
 
 
@@ -194,10 +212,12 @@ def main():
     n0, n1 = (500, 100) if args.quick else (args.states, args.friction_states)
     lines = ["Theorem 3: rank of the observability codistribution (order 3, then 4 where needed)"]
     all_full = True
+    records = []
     for name, vertices in {} if args.gho_only else polygons.items():
         for mu, drift, n in [(0.0, "corrected", n0), (0.0, "printed", n0), (0.3, "corrected", n1)]:
-            all_full &= survey_codistribution(name, vertices, mu, drift, n, lines)
+            all_full &= survey_codistribution(name, vertices, mu, drift, n, lines, records)
     lines += ["", f"rank 6 everywhere sampled: {all_full}", "", "GHO map singular set"]
+    gho_start = len(lines)
     for mu, drift in [(0.0, "corrected"), (0.0, "printed"), (0.3, "corrected")]:
         survey_gho("heptagon (demo)", PAPER_HEPTAGON, mu, drift, lines)
     text = "\n".join(lines)
@@ -205,6 +225,54 @@ def main():
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(text + "\n")
     print(f"-> {out}")
+    sections = []
+    if records:
+        rows = [
+            [
+                r["polygon"],
+                r["mu"],
+                r["drift"],
+                r["states"],
+                r["deficient_order3"],
+                ", ".join(f"rank {k}: {c}" for k, c in r["final_ranks"].items()),
+                r["min_nsv"],
+                r["where"],
+            ]
+            for r in records
+        ]
+        header = [
+            "polygon",
+            "μ",
+            "drift",
+            "states",
+            "rank < 6 at order 3",
+            "final ranks",
+            "min σ_min/σ_max",
+            "where",
+        ]
+        sections.append(
+            (
+                "Rank of the codistribution",
+                f"Rank 6 everywhere sampled: **{all_full}**. Words of length 3, then 4 "
+                "where the rank fell short; velocities in cm/s, ω in rad/s, u in cm.\n\n"
+                + table(header, rows),
+            )
+        )
+    sections.append(
+        (
+            "Singular set of the GHO map",
+            "Values of ω where det ∂Φ/∂x changes sign on lines of constant u and "
+            "w = v_T − v_FT (in brackets: the closed-form cones, μ = 0 and the corrected "
+            "drift only).\n\n" + code("\n".join(lines[gho_start:])),
+        )
+    )
+    write_page(
+        "theorem3",
+        "Theorem 3 on dense samples, and the GHO map's singular set",
+        sections,
+        summary="The paper's frictionless 6-state system on several polygons, with support "
+        "friction off (μ = 0) and on (μ = 0.3), with the corrected and the printed drift.",
+    )
 
 
 if __name__ == "__main__":
