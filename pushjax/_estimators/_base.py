@@ -93,8 +93,10 @@ def full_state(system: PushSystem, push: Push, t, x) -> Array:
     return jnp.concatenate([x, v_T[None]])
 
 
-#: The first step of a held-sample observer solve (s), as for the trials' plant solves
-#: (`pushjax._experiments._plant.FIRST_STEP`); the PID controller adapts it.
+#: The first step (s) of the trials' and observers' solves: short against the push's
+#: time scales (the observer's 1/λ ≥ 0.1 s, the finger's 0.5 s segment) and adapted by
+#: the PID controller from the first step on. It is the value Table 1's counts were
+#: measured with; another value changes every trial's step sequence at round-off level.
 FIRST_STEP = 1e-4
 
 

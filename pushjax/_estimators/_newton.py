@@ -86,8 +86,8 @@ from .._model._dynamics import contact_frame, frictionless_vector_field, rolling
 from .._model._push import Push, finger_motion, jump_times
 from .._model._system import PushSystem, known_contact
 from .._simulation._solve import solve_fixed_mode
-from .._types import Array, ContactState
-from ._base import AbstractEstimator, EstimatorRun, EstimatorStatus
+from .._types import Array
+from ._base import AbstractEstimator, EstimatorRun, EstimatorStatus, full_state
 from ._least_squares import accept_or_reject, marquardt_step
 
 __all__ = [
@@ -293,16 +293,6 @@ class NewtonEstimator(AbstractEstimator):
         """Run the estimator on samples at `t_i = i / sample_rate` (see `newton_estimate`)."""
         del times, solver  # the samples are at i / sample_rate; the window solves are own
         return newton_estimate(self, s_measured, valid, estimate0)
-
-
-def full_state(est: NewtonEstimator, x: Array, t) -> ContactState:
-    """The 4-state `(s, u, ω, v_T)`; rolling fills in the no-slip `v_T = v_FT + d ω`."""
-    if est.contact == "frictionless":
-        return x
-    s, u, omega = x
-    v_F = finger_motion(est.push, t)[1]
-    v_T = jnp.dot(v_F, contact_frame(est.system, s)[2]) + est.system.d * omega
-    return jnp.stack([s, u, omega, v_T])
 
 
 def _window_trajectory(est: NewtonEstimator, x0: Array, j, num: int) -> tuple[Array, Array]:
@@ -644,7 +634,7 @@ def newton_run(
     _, (pred, cost, status, accepted) = jax.lax.scan(body, state0, jnp.arange(K, dtype=jnp.int32))
     states = jnp.concatenate([open_loop, pred.reshape(K * S, est.order)])[:n]
     ts = jnp.arange(n) / est.sample_rate
-    states = jax.vmap(lambda x, t: full_state(est, x, t))(states, ts)
+    states = jax.vmap(lambda x, t: full_state(est.system, est.push, t, x))(states, ts)
     window_end = W + jnp.arange(K) * S
     active = valid_pad[window_end]
     failed = ~ok0 | jnp.any((status & int(NewtonStatus.FAILED)) != 0)

@@ -15,7 +15,7 @@ import diffrax
 import jax
 import jax.numpy as jnp
 
-from .._estimators._base import escape_distance, full_state
+from .._estimators._base import FIRST_STEP, escape_distance, full_state
 from .._model._dynamics import frictionless_vector_field, rolling_vector_field
 from .._model._push import Push, finger_motion, jump_times
 from .._sensing._angle_sensor import AngleSensor, measure_angles, sample_times
@@ -28,12 +28,6 @@ __all__ = ["plant_record"]
 #: Indices of the terminal conditions (`conditions`): the plant's validity, then the
 #: estimate escaping the edge, then the estimator's own stop condition.
 EDGE_LO, EDGE_HI, SEPARATION, ESCAPE, STOP = range(5)
-
-#: The first step of every trial solve (s): short against the time scales of the push
-#: (the observer's 1/λ ≥ 0.1 s, the finger's 0.5 s segment), and adapted by the PID
-#: controller from the first step on. It is the value Table 1's counts were measured
-#: with; another value changes every trial's step sequence at round-off level.
-FIRST_STEP = 1e-4
 
 
 def plant_field(config: TrialConfig, push: Push, t, x):
