@@ -9,6 +9,7 @@ import jax as _jax
 _jax.config.update("jax_enable_x64", True)
 
 from ._model import PAPER_HEPTAGON as PAPER_HEPTAGON
+from ._model import TABLE1_HEPTAGON as TABLE1_HEPTAGON
 from ._model import ContactForce as ContactForce
 from ._model import Finger as Finger
 from ._model import Mode as Mode
@@ -69,10 +70,15 @@ from ._plotting import plot_observability_map as plot_observability_map
 
 # isort: split
 
-# Observers (GHO, Zimmer-style Newton), the angle sensor, the paper's experiments.
+# Observers (GHO, Zimmer-style Newton, an EKF), the angle sensor, the paper's experiments.
 from ._estimators import ESCAPE_EDGES as ESCAPE_EDGES
 from ._estimators import AbstractContinuousObserver as AbstractContinuousObserver
 from ._estimators import AbstractEstimator as AbstractEstimator
+from ._estimators import EdgeBank as EdgeBank
+from ._estimators import EKFDetails as EKFDetails
+from ._estimators import EKFEstimator as EKFEstimator
+from ._estimators import EKFRun as EKFRun
+from ._estimators import EKFStatus as EKFStatus
 from ._estimators import EstimatorRun as EstimatorRun
 from ._estimators import EstimatorStatus as EstimatorStatus
 from ._estimators import GHOCorrection as GHOCorrection
@@ -80,12 +86,18 @@ from ._estimators import GHOObserver as GHOObserver
 from ._estimators import GHOState as GHOState
 from ._estimators import GHOStatus as GHOStatus
 from ._estimators import InitialPose as InitialPose
+from ._estimators import MLEData as MLEData
+from ._estimators import MLEDetails as MLEDetails
+from ._estimators import MLEEstimator as MLEEstimator
+from ._estimators import MLEFit as MLEFit
+from ._estimators import MLEStatus as MLEStatus
 from ._estimators import NewtonDetails as NewtonDetails
 from ._estimators import NewtonEstimator as NewtonEstimator
 from ._estimators import NewtonRun as NewtonRun
 from ._estimators import NewtonState as NewtonState
 from ._estimators import NewtonStatus as NewtonStatus
 from ._estimators import SolverSettings as SolverSettings
+from ._estimators import continuous_discrete_ekf as continuous_discrete_ekf
 from ._estimators import gho_correction as gho_correction
 from ._estimators import gho_gain as gho_gain
 from ._estimators import gho_gain_matrix as gho_gain_matrix
@@ -93,6 +105,10 @@ from ._estimators import gho_init as gho_init
 from ._estimators import gho_step as gho_step
 from ._estimators import gho_vector_field as gho_vector_field
 from ._estimators import initial_pose as initial_pose
+from ._estimators import mle_edge_bank as mle_edge_bank
+from ._estimators import mle_estimate as mle_estimate
+from ._estimators import mle_fit as mle_fit
+from ._estimators import mle_information as mle_information
 from ._estimators import newton_estimate as newton_estimate
 from ._estimators import newton_init as newton_init
 from ._estimators import newton_run as newton_run
@@ -100,12 +116,14 @@ from ._estimators import newton_step as newton_step
 from ._estimators import observer_map as observer_map
 from ._estimators import observer_map_jacobian as observer_map_jacobian
 from ._estimators import perceived_pose as perceived_pose
+from ._estimators import pushable_edges as pushable_edges
 from ._estimators import shift_matrix as shift_matrix
 from ._estimators import window_residual as window_residual
 from ._experiments import PAPER_TABLE1 as PAPER_TABLE1
 from ._experiments import TABLE1_ESTIMATORS as TABLE1_ESTIMATORS
 from ._experiments import PlantOutcome as PlantOutcome
 from ._experiments import PlantRecord as PlantRecord
+from ._experiments import PolygonSearchResult as PolygonSearchResult
 from ._experiments import Table1Row as Table1Row
 from ._experiments import Trial as Trial
 from ._experiments import TrialConfig as TrialConfig
@@ -118,10 +136,13 @@ from ._experiments import make_trials as make_trials
 from ._experiments import newton_trial as newton_trial
 from ._experiments import newton_trial_details as newton_trial_details
 from ._experiments import plant_record as plant_record
+from ._experiments import random_heptagon as random_heptagon
 from ._experiments import row_summary as row_summary
 from ._experiments import run_trials as run_trials
+from ._experiments import search_table1_polygon as search_table1_polygon
 from ._experiments import table1 as table1
 from ._experiments import table1_config as table1_config
+from ._experiments import table1_plant_counts as table1_plant_counts
 from ._experiments import table1_system as table1_system
 from ._experiments import table1_trials as table1_trials
 from ._experiments import trial_result as trial_result

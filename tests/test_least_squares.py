@@ -1,7 +1,7 @@
 """The one Levenberg–Marquardt step, used by the Newton estimator and the calibration.
 
 Module: `pushjax._estimators._least_squares`, with its two users
-(`pushjax._estimators._newton._levenberg_marquardt` and `pushjax.levenberg_marquardt`).
+(`projected_levenberg_marquardt` here and `pushjax.levenberg_marquardt`).
 
 References: `numpy.linalg.lstsq` (an SVD solve, independent of the normal equations)
 on linear problems; the degenerate case J = 0, where the step must be 0, not NaN.
@@ -22,8 +22,8 @@ from pushjax._estimators._least_squares import (
     LeastSquaresPoint,
     levenberg_marquardt_update,
     marquardt_step,
+    projected_levenberg_marquardt,
 )
-from pushjax._estimators._newton import _levenberg_marquardt
 
 EPS = np.finfo(float).eps
 
@@ -120,7 +120,7 @@ def test_newton_loop_on_a_linear_residual_is_lstsq():
         return jnp.asarray(a) @ p - jnp.asarray(y), (jnp.zeros(()), jnp.asarray(True))
 
     p, r, J, _, ok, lam, accepted = jax.jit(
-        lambda p0: _levenberg_marquardt(residual, p0, 1.0, 40, lambda q: q)
+        lambda p0: projected_levenberg_marquardt(residual, p0, 1.0, 40, lambda q: q)
     )(jnp.ones(5))
     expected = np.linalg.lstsq(a, y, rcond=None)[0]
     np.testing.assert_allclose(p, expected, rtol=_solve_tolerance(a))
@@ -134,9 +134,9 @@ def test_newton_loop_with_a_blind_residual_stays_finite():
     def residual(p):
         return jnp.ones(4) + 0.0 * p[0], (jnp.zeros(()), jnp.asarray(True))
 
-    p, r, J, *_ = jax.jit(lambda p0: _levenberg_marquardt(residual, p0, 1.0, 3, lambda q: q))(
-        jnp.array([0.3, -0.2])
-    )
+    p, r, J, *_ = jax.jit(
+        lambda p0: projected_levenberg_marquardt(residual, p0, 1.0, 3, lambda q: q)
+    )(jnp.array([0.3, -0.2]))
     np.testing.assert_array_equal(p, [0.3, -0.2])
     np.testing.assert_array_equal(J, np.zeros((4, 2)))
 

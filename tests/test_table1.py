@@ -213,8 +213,10 @@ def test_an_escaping_estimate_is_stopped_and_diverged():
     """Damped frictionless GHO from û₀ on the far side of the fold (u₀ = 2.0, û₀ = -1.93,
     a Table 1 trial): û runs off the edge in ~70 ms. The observer is stopped once û is
     `ESCAPE_EDGES` edge lengths beyond the edge: `diverged` with the `escaped` flag, all
-    numbers finite, while its neighbour in the same vmapped batch (0.4 cm off) converges."""
-    config = pushjax.table1_config("frictionless", inverse="damped")
+    numbers finite, while its neighbour in the same vmapped batch (0.4 cm off) converges.
+    On `PAPER_HEPTAGON` (ρ = 2.45 cm), whose fold at u = ±ρ lies inside edge 0."""
+    paper = pushjax.PushSystem(pushjax.PAPER_HEPTAGON, edge=0, finger_radius=1.0, support_mu=0.3)
+    config = pushjax.table1_config("frictionless", paper, inverse="damped")
     push = pushjax.Push([0.0, 5.0], [[0.5, 0.0, 0.0]])
     pushes = jax.tree.map(lambda a: jnp.broadcast_to(a, (2, *a.shape)), push)
     u0, u_hat0 = np.array([1.9955111, 0.3]), np.array([-1.92821557, 0.7])

@@ -10,13 +10,17 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
+
 from ._main import CLIError
 
 __all__ = ["register"]
 
 #: Every choice the paper leaves open, as printed with the table and written to JSON.
 CHOICES = {
-    "polygon": "pushjax.PAPER_HEPTAGON, contact edge 0 (6 cm long)",
+    "polygon": "pushjax.TABLE1_HEPTAGON (a seeded search over random 7-gons whose plant stays "
+    "valid in >= 28 of 30 trials per row; --polygon paper: pushjax.PAPER_HEPTAGON), contact "
+    "edge 0; --scenario: the file's object, edge, finger and friction",
     "finger": "disk of radius 1 cm; support friction mu = 0.3, g = 981 cm/s^2",
     "contact_friction": "frictionless rows: mu_c = 0; rolling rows: mu_c = inf (rolling only)",
     "push": "v_F(0) = 5 cm/s north; a_F north for 0.5 s, then 0",
@@ -38,6 +42,13 @@ CHOICES = {
     "Phi (the paper's (13)); the observer's own drift uses v_F(t), a_F(t)",
     "solver": "plant and observer in one diffrax solve: Tsit5, PID steps, rtol = atol as given, "
     "steps landing on the acceleration jump at 0.5 s",
+    "other_estimators": "newton, mle and ekf run on the sampled readings (2000 Hz; exact unless "
+    "--noise) of the same trials; mle: maximum likelihood over all samples so far with u0, s0 "
+    "unknown (at rest), updated every 10 ms, Laplace intervals; ekf: continuous-discrete EKF "
+    "on the full state; with exact readings both assume a nominal 0.5 deg noise",
+    "accuracy": "over trials whose plant stays valid to 1.5 s (plant_valid): rmse_u of u_hat at "
+    "1.5 s; crlb_u the RMS of each trial's Cramer-Rao bound from the same readings (u0, s0 "
+    "unknown, at rest; 0 for exact s); coverage the fraction of 95% intervals containing u",
 }
 
 
@@ -50,11 +61,16 @@ def _fmt_time(t) -> str:
     return "  -  " if t is None else f"{t:5.2f}"
 
 
+def _fmt(value, spec: str, width: int) -> str:
+    return f"{'-':>{width}}" if value is None else f"{value:{width}{spec}}"
+
+
 def format_table(records, settings) -> str:
-    """The printed table: the paper's successes and mean time beside ours, and outcomes."""
+    """The printed table: the paper's successes and mean time beside ours, the outcomes,
+    and the accuracy at the horizon over the trials whose plant stayed valid."""
     head = (
         "contact      a_F  lam   estimator    | paper ok  t(s) | ours ok  t(s) | diverged "
-        "left_edge separated singular failed | cone near_sing"
+        "left_edge separated singular failed | cone near_sing | valid  rmse_u  crlb_u  cover"
     )
     lines = [head, "-" * len(head)]
     for rec in records:
@@ -63,8 +79,12 @@ def format_table(records, settings) -> str:
             f"{_fmt_time(rec['paper_mean_time'])} | {rec['successes']:3d}/{rec['tests']:<3d}"
             f"{_fmt_time(rec['mean_time'])} | {rec['diverged']:8d} {rec['left_edge']:9d} "
             f"{rec['separated']:9d} {rec['singular']:8d} {rec['failed']:6d} | "
-            f"{rec['cone_broken']:4d} {rec['near_singular']:9d}"
+            f"{rec['cone_broken']:4d} {_fmt(rec.get('near_singular'), 'd', 9)} | "
+            f"{rec['plant_valid']:5d} {_fmt(rec['rmse_u'], '.4f', 7)} "
+            f"{_fmt(rec['crlb_u'], '.4f', 7)} {_fmt(rec['coverage'], '.2f', 6)}"
         )
+    lines.append("")
+    lines.append(f"object: {settings['polygon']} {settings['vertices']}")
     lines.append("")
     lines.append(
         f"tolerance {settings['tolerance']} cm, rtol {settings['rtol']:g}, atol "
@@ -104,6 +124,29 @@ def _configure_devices(requested) -> None:
             ) from None
 
 
+#: `--estimator` names that stand for several estimators.
+ESTIMATOR_SETS = {"both": ("gho", "newton"), "all": ("gho", "newton", "mle", "ekf")}
+
+
+def _default_vertices():
+    from .._model import TABLE1_HEPTAGON
+
+    return TABLE1_HEPTAGON
+
+
+def _base_system(args):
+    """The object of `--scenario` or `--polygon paper`, or None for Table 1's default."""
+    from .._model import PAPER_HEPTAGON, PushSystem
+
+    if args.scenario:
+        from ._scenario import load_scenario
+
+        return load_scenario(args.scenario).system
+    if args.polygon == "paper":
+        return PushSystem(PAPER_HEPTAGON, edge=0, finger_radius=1.0, support_mu=0.3)
+    return None
+
+
 def run_table1(args) -> dict:
     """Run the table for parsed `args`; returns the JSON document."""
     if args.trials < 1:
@@ -122,7 +165,8 @@ def run_table1(args) -> dict:
     from .._experiments import table1
     from .._sensing import AngleSensor
 
-    estimators = ("gho", "newton") if args.estimator == "both" else (args.estimator,)
+    estimators = ESTIMATOR_SETS.get(args.estimator, (args.estimator,))
+    base = _base_system(args)
     inverses = ("plain", "damped") if args.inverse == "both" else (args.inverse,)
     sensor = None
     if args.noise is not None:
@@ -140,6 +184,11 @@ def run_table1(args) -> dict:
         "rate": args.rate if args.noise is not None else None,
         "cone_mu": args.cone_mu,
         "estimators": list(estimators),
+        "edge": args.edge,
+        "polygon": "scenario " + args.scenario if args.scenario else args.polygon,
+        "vertices": np.asarray(
+            base.polygon.vertices if base is not None else _default_vertices()
+        ).tolist(),
         "inverses": list(inverses),
         "devices": [str(d) for d in jax.devices()],
     }
@@ -170,6 +219,8 @@ def run_table1(args) -> dict:
         atol=args.atol,
         sensor=sensor,
         cone_mu=args.cone_mu,
+        base=base,
+        edge=args.edge,
     )
     wall = time.perf_counter() - start
     return {"rows": records, "settings": settings, "choices": CHOICES, "wall_s": wall}
@@ -218,9 +269,32 @@ def register(subparsers) -> None:
     p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     p.add_argument(
         "--estimator",
-        choices=("gho", "newton", "both"),
+        choices=("gho", "newton", "mle", "ekf", "both", "all"),
         default="gho",
-        help="gho (default), newton (Zimmer-style, pushjax.NewtonEstimator) or both",
+        help="gho (default), newton (Zimmer-style, pushjax.NewtonEstimator), mle "
+        "(maximum likelihood, pushjax.MLEEstimator), ekf (pushjax.EKFEstimator), both "
+        "(gho and newton) or all, every one on the same trials",
+    )
+    p.add_argument(
+        "--edge",
+        choices=("known", "auto"),
+        default="known",
+        help="known (default): the estimators know the contact edge; auto: the mle "
+        "estimator hypothesises every pushable edge and the rows add edge_accuracy",
+    )
+    p.add_argument(
+        "--polygon",
+        choices=("table1", "paper"),
+        default="table1",
+        help="the object: table1 (default, pushjax.TABLE1_HEPTAGON, from a seeded search) "
+        "or paper (pushjax.PAPER_HEPTAGON, the earlier guess)",
+    )
+    p.add_argument(
+        "--scenario",
+        metavar="SCENARIO.toml",
+        default=None,
+        help="run Table 1's protocol on this file's object, contact edge, finger and "
+        "support friction (its [push] and [initial] are not used)",
     )
     p.add_argument(
         "--inverse",

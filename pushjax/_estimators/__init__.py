@@ -1,5 +1,5 @@
 """Observers and estimators (layer 4): the estimator interface, the GHO gain and observer,
-Zimmer's Newton estimator."""
+Zimmer's Newton estimator, the maximum-likelihood estimator, a continuous–discrete EKF."""
 
 from ._base import ESCAPE_EDGES as ESCAPE_EDGES
 from ._base import AbstractContinuousObserver as AbstractContinuousObserver
@@ -7,6 +7,11 @@ from ._base import AbstractEstimator as AbstractEstimator
 from ._base import EstimatorRun as EstimatorRun
 from ._base import EstimatorStatus as EstimatorStatus
 from ._base import SolverSettings as SolverSettings
+from ._ekf import EKFDetails as EKFDetails
+from ._ekf import EKFEstimator as EKFEstimator
+from ._ekf import EKFRun as EKFRun
+from ._ekf import EKFStatus as EKFStatus
+from ._ekf import continuous_discrete_ekf as continuous_discrete_ekf
 from ._gain import gho_gain as gho_gain
 from ._gain import gho_gain_matrix as gho_gain_matrix
 from ._gain import shift_matrix as shift_matrix
@@ -21,6 +26,17 @@ from ._gho import gho_vector_field as gho_vector_field
 from ._gho import observer_map as observer_map
 from ._gho import observer_map_jacobian as observer_map_jacobian
 from ._gho import perceived_pose as perceived_pose
+from ._mle import EdgeBank as EdgeBank
+from ._mle import MLEData as MLEData
+from ._mle import MLEDetails as MLEDetails
+from ._mle import MLEEstimator as MLEEstimator
+from ._mle import MLEFit as MLEFit
+from ._mle import MLEStatus as MLEStatus
+from ._mle import mle_edge_bank as mle_edge_bank
+from ._mle import mle_estimate as mle_estimate
+from ._mle import mle_fit as mle_fit
+from ._mle import mle_information as mle_information
+from ._mle import pushable_edges as pushable_edges
 from ._newton import InitialPose as InitialPose
 from ._newton import NewtonDetails as NewtonDetails
 from ._newton import NewtonEstimator as NewtonEstimator

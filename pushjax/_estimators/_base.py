@@ -122,6 +122,11 @@ class EstimatorRun(NamedTuple):
     - `flags`: the estimator's own diagnostic flags (int; e.g. `pushjax.GHOStatus`).
     - `num_steps`: solver steps or model solves spent (int).
     - `details`: estimator-specific diagnostics (a pytree, or None).
+    - `std`: `(K, 4)` standard errors of `states` (same units), for estimators that
+      give an uncertainty (a Laplace covariance, a Kalman filter's); None for those
+      that do not. Finite, or inf where a component has no bound.
+    - `edge`: the contact edge the estimate refers to at the end (int), for estimators
+      that hypothesise the edge; None for those that take `system.edge` as known.
     """
 
     states: Array
@@ -129,6 +134,8 @@ class EstimatorRun(NamedTuple):
     flags: Array
     num_steps: Array
     details: Any = None
+    std: Array | None = None
+    edge: Array | None = None
 
 
 class AbstractEstimator(eqx.Module):

@@ -44,9 +44,9 @@ __all__ = [
     "MIN_DAMPING",
     "SHRINK",
     "LeastSquaresPoint",
-    "accept_or_reject",
     "levenberg_marquardt_update",
     "marquardt_step",
+    "projected_levenberg_marquardt",
 ]
 
 #: λ is divided by this after an accepted step (towards Gauss–Newton).
@@ -145,3 +145,74 @@ def levenberg_marquardt_update(
     )
     step = marquardt_step(best.curvature, best.gradient, damping)
     return best, damping, accepted, step
+
+
+def _with_primal(residual, p):
+    """`residual(p)` with `r` also in the auxiliary output, so that one `jax.jacfwd`
+    gives `J` and `r` together."""
+    r, (aux, ok) = residual(p)
+    return r, (r, aux, ok)
+
+
+class JacobianPoint(NamedTuple):
+    """A point evaluated by `projected_levenberg_marquardt`. It keeps `J` and `r`: `JᵀJ` and `Jᵀr`
+    are formed once per step, for the best point, after `accept_or_reject`."""
+
+    params: Array
+    cost: Array  # Σ r², inf for a failed evaluation
+    jacobian: Array
+    residual: Array
+    aux: object
+    ok: Array
+
+
+def projected_levenberg_marquardt(
+    residual, p0: Array, damping, iterations, project, *, aux_jacobian: bool = False
+):
+    """`iterations` projected Levenberg–Marquardt steps on `½|r(p)|²` from `p0`.
+
+    `residual(p) -> (r, (aux, ok))`, and `project` maps a candidate into the search
+    box. The loop evaluates `iterations + 1` points (the start, then one candidate per
+    step) at a single traced `jax.jacfwd` of the residual, which keeps compile time
+    down; accepting, damping and stepping are this module's (Marquardt's scaled
+    damping, floored). `iterations` may be traced. Returns `(p, r, J, aux, ok, damping,
+    accepted)` at the best point found (the start if no step was accepted). With
+    `aux_jacobian`, `aux` is `(aux, ∂aux/∂p)`: the same forward-mode pass differentiates
+    the auxiliary output too (e.g. a model trajectory, for its uncertainty).
+    """
+
+    def evaluate(p):
+        if aux_jacobian:
+
+            def both(q):
+                r, (aux, ok) = residual(q)
+                return (r, aux), (r, aux, ok)
+
+            (J, daux), (r, aux, ok) = jax.jacfwd(both, has_aux=True)(p)
+            aux = (aux, daux)
+        else:
+            J, (r, aux, ok) = jax.jacfwd(lambda q: _with_primal(residual, q), has_aux=True)(p)
+        cost = jnp.where(ok & jnp.all(jnp.isfinite(r)), jnp.sum(r**2), jnp.inf)
+        # A failed evaluation must not feed NaN into the next step's linear solve.
+        J = jnp.where(jnp.isfinite(cost), J, 0.0)
+        return JacobianPoint(p, cost, J, r, aux, ok)
+
+    def body(i, carry):
+        candidate, best, lam, accepted = carry
+        first = i == 0
+        best, lam, better = accept_or_reject(best, evaluate(candidate), lam, first=first)
+        accepted = accepted + (better & ~first).astype(jnp.int32)
+        J, r = best.jacobian, best.residual
+        delta = marquardt_step(J.T @ J, J.T @ r, lam)
+        candidate = project(best.params + delta)
+        # A failed best point has J = 0 but may have r = NaN, so Jᵀr and the step are
+        # NaN: stay at the best point.
+        candidate = jnp.where(jnp.all(jnp.isfinite(candidate)), candidate, best.params)
+        return candidate, best, lam, accepted
+
+    # The first pass (i = 0) always replaces this placeholder "best" with p0's values.
+    shapes = jax.eval_shape(evaluate, p0)
+    placeholder = jax.tree.map(lambda x: jnp.zeros(x.shape, x.dtype), shapes)
+    carry = (p0, placeholder, jnp.asarray(damping, float), jnp.asarray(0, jnp.int32))
+    _, best, lam, accepted = jax.lax.fori_loop(0, iterations + 1, body, carry)
+    return best.params, best.residual, best.jacobian, best.aux, best.ok, lam, accepted

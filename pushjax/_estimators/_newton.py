@@ -88,7 +88,7 @@ from .._model._system import PushSystem, known_contact
 from .._simulation._solve import solve_fixed_mode
 from .._types import Array
 from ._base import AbstractEstimator, EstimatorRun, EstimatorStatus, full_state
-from ._least_squares import accept_or_reject, marquardt_step
+from ._least_squares import projected_levenberg_marquardt
 
 __all__ = [
     "NewtonDetails",
@@ -364,71 +364,13 @@ def _project(est: NewtonEstimator, x: Array, t) -> Array:
     return x.at[3].set(jnp.clip(x[3], v_FT - bound, v_FT + bound))
 
 
-def _with_primal(residual, p):
-    """`residual(p)` with `r` also in the auxiliary output, so that one `jax.jacfwd`
-    gives `J` and `r` together."""
-    r, (aux, ok) = residual(p)
-    return r, (r, aux, ok)
-
-
-class _WindowPoint(NamedTuple):
-    """A point evaluated by `_levenberg_marquardt`. It keeps `J` and `r`: `JᵀJ` and `Jᵀr`
-    are formed once per step, for the best point, after `accept_or_reject`."""
-
-    params: Array
-    cost: Array  # Σ r², inf for a failed evaluation
-    jacobian: Array
-    residual: Array
-    aux: object
-    ok: Array
-
-
-def _levenberg_marquardt(residual, p0: Array, damping, iterations: int, project):
-    """`iterations` projected Levenberg–Marquardt steps on `½|r(p)|²` from `p0`.
-
-    `residual(p) -> (r, (aux, ok))`, and `project` maps a candidate into the search
-    box. The loop evaluates `iterations + 1` points (the start, then one candidate per
-    step) at a single traced `jax.jacfwd` of the residual, which keeps compile time
-    down; accepting, damping and stepping are `pushjax._estimators._least_squares`'s
-    (Marquardt's scaled damping, floored). Returns `(p, r, J, aux, ok, damping,
-    accepted)` at the best point found (the start if no step was accepted).
-    """
-
-    def evaluate(p):
-        J, (r, aux, ok) = jax.jacfwd(lambda q: _with_primal(residual, q), has_aux=True)(p)
-        cost = jnp.where(ok & jnp.all(jnp.isfinite(r)), jnp.sum(r**2), jnp.inf)
-        # A failed evaluation must not feed NaN into the next step's linear solve.
-        J = jnp.where(jnp.isfinite(cost), J, 0.0)
-        return _WindowPoint(p, cost, J, r, aux, ok)
-
-    def body(i, carry):
-        candidate, best, lam, accepted = carry
-        first = i == 0
-        best, lam, better = accept_or_reject(best, evaluate(candidate), lam, first=first)
-        accepted = accepted + (better & ~first).astype(jnp.int32)
-        J, r = best.jacobian, best.residual
-        delta = marquardt_step(J.T @ J, J.T @ r, lam)
-        candidate = project(best.params + delta)
-        # A failed best point has J = 0 but may have r = NaN, so Jᵀr and the step are
-        # NaN: stay at the best point.
-        candidate = jnp.where(jnp.all(jnp.isfinite(candidate)), candidate, best.params)
-        return candidate, best, lam, accepted
-
-    # The first pass (i = 0) always replaces this placeholder "best" with p0's values.
-    shapes = jax.eval_shape(evaluate, p0)
-    placeholder = jax.tree.map(lambda x: jnp.zeros(x.shape, x.dtype), shapes)
-    carry = (p0, placeholder, jnp.asarray(damping, float), jnp.asarray(0, jnp.int32))
-    _, best, lam, accepted = jax.lax.fori_loop(0, iterations + 1, body, carry)
-    return best.params, best.residual, best.jacobian, best.aux, best.ok, lam, accepted
-
-
 def _optimistix_levenberg_marquardt(residual, p0: Array, iterations, project):
     """`iterations` steps of `optimistix.LevenbergMarquardt` on `½|r(p)|²` from `p0`.
 
     Driven by the solver's own `init`/`step` inside a `fori_loop`, so `iterations` may
     be traced (the first window takes more) and every lane of a vmapped batch does the
     same work. Each optimistix step evaluates one candidate (the first, `p0` itself),
-    so `iterations + 1` steps match `_levenberg_marquardt`'s evaluations. The
+    so `iterations + 1` steps match `projected_levenberg_marquardt`'s evaluations. The
     Jacobian is forward-mode (`options={"jac": "fwd"}`), through the window's diffrax
     solve. Returns `(p, r, aux, ok, accepted)` at the last accepted point, projected
     on the search box.
@@ -542,7 +484,7 @@ def newton_step(
         )
         lam = state.damping  # optimistix keeps its trust region inside each window
     else:
-        _, r, _, states, ok, lam, accepted = _levenberg_marquardt(
+        _, r, _, states, ok, lam, accepted = projected_levenberg_marquardt(
             residual, project(start), state.damping, iterations, project
         )
     rms = jnp.sqrt(jnp.sum(r**2) / jnp.maximum(jnp.sum(valid), 1))
@@ -723,7 +665,7 @@ def initial_pose(
         return q.at[1].set(jnp.clip(q[1], lo, hi))
 
     def solve(u_start):
-        q, r, J, _, ok, _, _ = _levenberg_marquardt(
+        q, r, J, _, ok, _, _ = projected_levenberg_marquardt(
             residual, jnp.stack([s_first, u_start]), est.damping, iterations, project
         )
         rms = jnp.sqrt(jnp.sum(r**2) / jnp.maximum(jnp.sum(valid), 1))

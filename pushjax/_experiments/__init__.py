@@ -5,6 +5,10 @@ from ._figure1 import figure1_trial as figure1_trial
 from ._newton_trial import newton_trial as newton_trial
 from ._newton_trial import newton_trial_details as newton_trial_details
 from ._plant import plant_record as plant_record
+from ._polygon_search import PolygonSearchResult as PolygonSearchResult
+from ._polygon_search import random_heptagon as random_heptagon
+from ._polygon_search import search_table1_polygon as search_table1_polygon
+from ._polygon_search import table1_plant_counts as table1_plant_counts
 from ._scoring import row_summary as row_summary
 from ._scoring import trial_result as trial_result
 from ._table1 import PAPER_TABLE1 as PAPER_TABLE1

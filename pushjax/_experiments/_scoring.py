@@ -14,18 +14,21 @@ import numpy as np
 from .._estimators._base import EstimatorRun, EstimatorStatus
 from ._trials import PlantOutcome, PlantRecord, TrialConfig, TrialOutcome, TrialResult
 
-__all__ = ["row_summary", "trial_result"]
+__all__ = ["accuracy_summary", "row_summary", "trial_result"]
 
 #: A non-finite estimate is scored as this far (cm) from the truth: never converged,
 #: and every number of the result stays finite.
 NONFINITE_ERROR = 1e3
 
 
-def trial_result(config: TrialConfig, record: PlantRecord, run: EstimatorRun) -> TrialResult:
+def trial_result(
+    config: TrialConfig, record: PlantRecord, run: EstimatorRun, crlb_u=0.0
+) -> TrialResult:
     """Score an estimator's run on a plant record (see the module docs).
 
     `config` gives the tolerance; `record` the sampled plant (`pushjax.plant_record`);
-    `run` the estimator's `EstimatorRun`.
+    `run` the estimator's `EstimatorRun`; `crlb_u` the Cramér–Rao standard deviation
+    of u at the last valid sample (cm; 0 for exact measurements).
 
     `run.states` are `(K, 4)` estimates at `record.t`. The outcome, in priority:
     `INVALID_INITIAL` (the true initial state is outside the model), `FAILED` (a
@@ -67,6 +70,12 @@ def trial_result(config: TrialConfig, record: PlantRecord, run: EstimatorRun) ->
     invalid = record.outcome == PlantOutcome.INVALID_INITIAL
     outcome = jnp.where(invalid, TrialOutcome.INVALID_INITIAL, outcome).astype(jnp.int32)
     last_valid = jnp.maximum(jnp.sum(valid) - 1, 0)
+    if run.std is None:
+        u_std = jnp.full(t.shape, jnp.inf)
+    else:
+        std = jnp.asarray(run.std, dtype=float)[:, 1]
+        # A missing or non-finite standard error is no bound: inf, never NaN.
+        u_std = jnp.where(finite & (std >= 0), std, jnp.inf)
     tail = valid & (t >= (2.0 / 3.0) * record.end_time)
     rms = jnp.sqrt(jnp.sum(jnp.where(tail, err**2, 0.0)) / jnp.maximum(jnp.sum(tail), 1))
     return TrialResult(
@@ -90,6 +99,10 @@ def trial_result(config: TrialConfig, record: PlantRecord, run: EstimatorRun) ->
         status=status,
         flags=flags,
         num_steps=jnp.asarray(run.num_steps, jnp.int32),
+        u_hat_std=u_std,
+        crlb_u=jnp.asarray(crlb_u, dtype=float),
+        plant_valid=completed,
+        edge=jnp.asarray(config.system.edge if run.edge is None else run.edge, jnp.int32),
     )
 
 
@@ -101,7 +114,7 @@ def row_summary(result: TrialResult, flag_names: dict[str, int] | None = None) -
     `TrialOutcome` (`diverged`, `left_edge`, ...); `cone_broken` and
     `cone_broken_successes`; `escaped` (neutral status); one count per entry of
     `flag_names` (`{label: bit}` of the estimator's own flags, e.g.
-    `estimator.flag_names()`); `mean_steps`.
+    `estimator.flag_names()`); `mean_steps`; and `accuracy_summary`'s keys.
     """
     outcome = np.asarray(result.outcome)
     status = np.asarray(result.status)
@@ -124,4 +137,33 @@ def row_summary(result: TrialResult, flag_names: dict[str, int] | None = None) -
     summary["escaped"] = int(np.sum((status & EstimatorStatus.ESCAPED) != 0))
     summary["rms_error_converged"] = float(np.sqrt(np.mean(finals**2))) if finals.size else None
     summary["mean_steps"] = float(np.mean(np.asarray(result.num_steps)))
+    summary.update(accuracy_summary(result))
     return summary
+
+
+#: The two-sided 95% point of the standard normal distribution.
+Z95 = 1.959963984540054
+
+
+def accuracy_summary(result: TrialResult) -> dict:
+    """Accuracy of a batch of `TrialResult`s at the horizon, over its valid plants.
+
+    Keys: `plant_valid` (trials whose plant stayed valid to the horizon);
+    `rmse_u` (cm, RMS of û - u at the horizon over those trials); `crlb_u` (cm, RMS of
+    the trials' Cramér–Rao standard deviations, `TrialResult.crlb_u`: the `rmse_u` an
+    efficient unbiased estimator would reach); `coverage` (the fraction of those
+    trials whose 95% interval û ± 1.96 σ̂ contains u, for estimators that give σ̂,
+    else None; an infinite σ̂ covers). None where no plant stayed valid.
+    """
+    plant = np.asarray(result.plant_valid, bool)
+    err = np.asarray(result.final_error)[plant]
+    last = np.maximum(np.sum(np.asarray(result.valid), axis=-1) - 1, 0)
+    std = np.take_along_axis(np.asarray(result.u_hat_std), last[:, None], axis=-1)[:, 0][plant]
+    crlb = np.asarray(result.crlb_u)[plant]
+    has_std = bool(np.any(np.isfinite(std)))
+    return {
+        "plant_valid": int(plant.sum()),
+        "rmse_u": float(np.sqrt(np.mean(err**2))) if plant.any() else None,
+        "crlb_u": float(np.sqrt(np.mean(crlb**2))) if plant.any() else None,
+        "coverage": float(np.mean(err <= Z95 * std)) if has_std else None,
+    }

@@ -5,6 +5,9 @@ north, accelerating at a_F north for the first 0.5 s, pushing a 7-gon on edge 0 
 support friction 0.3, in frictionless or rolling contact, observed by the GHO observer
 with rate λ from an initial estimate û₀; u₀ and û₀ uniform on the edge. Successes are
 trials whose estimate converged (|û - u| < 0.05 cm to the 1.5 s horizon).
+
+The 7-gon is `pushjax.TABLE1_HEPTAGON` (a seeded search, `pushjax.search_table1_polygon`)
+unless another object is given (`base`: `PAPER_HEPTAGON`, or a user's scenario).
 """
 
 from __future__ import annotations
@@ -13,13 +16,17 @@ import dataclasses
 import math
 from collections.abc import Callable
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from .._errors import InputError
 from .._estimators._base import AbstractEstimator
+from .._estimators._ekf import EKFEstimator
+from .._estimators._mle import MLEEstimator
 from .._estimators._newton import NewtonEstimator
-from .._model._paper import PAPER_HEPTAGON
+from .._model._paper import TABLE1_HEPTAGON
 from .._model._push import Push
 from .._model._system import PushSystem
 from ._batch import run_trials
@@ -70,26 +77,43 @@ PAPER_TABLE1 = (
 TABLE1_VELOCITY = (0.0, 5.0)
 TABLE1_ACCELERATION_TIME = 0.5
 #: u₀ and û₀ are drawn uniformly on the edge shrunk by this margin at each end (cm): on
-#: the 6 cm edge 0 of PAPER_HEPTAGON the initial error is then at most 4.5 cm.
+#: a 6 cm edge the initial error is then at most 4.5 cm, the paper's.
 TABLE1_MARGIN = 0.75
 
 
-def table1_system(contact: str) -> PushSystem:
-    """PAPER_HEPTAGON pushed on edge 0 by a 1 cm disk, support friction 0.3; contact
-    friction 0 (frictionless) or inf (rolling only)."""
+def table1_system(contact: str, base: PushSystem | None = None) -> PushSystem:
+    """Table 1's system of one contact type: contact friction 0 (`"frictionless"`) or
+    inf (`"rolling"`, rolling only).
+
+    `base` gives the object, contact edge, finger and support friction (default:
+    `TABLE1_HEPTAGON` pushed on edge 0 by a 1 cm disk, support friction 0.3); its
+    contact edge must be longer than twice `TABLE1_MARGIN`.
+    """
     if contact not in ("frictionless", "rolling"):
         raise InputError(f"contact: must be 'frictionless' or 'rolling', got {contact!r}")
     mu_c = 0.0 if contact == "frictionless" else math.inf
-    return PushSystem(PAPER_HEPTAGON, edge=0, finger_radius=1.0, support_mu=0.3, contact_mu=mu_c)
+    if base is None:
+        return PushSystem(
+            TABLE1_HEPTAGON, edge=0, finger_radius=1.0, support_mu=0.3, contact_mu=mu_c
+        )
+    length = float(base.u_hi - base.u_lo)
+    if not length > 2 * TABLE1_MARGIN:
+        raise InputError(
+            f"object.contact_edge: edge {int(base.edge)} is {length:.3g} cm long; Table 1 "
+            f"draws u0 on it shrunk by {TABLE1_MARGIN} cm at each end, so it must be longer "
+            f"than {2 * TABLE1_MARGIN} cm"
+        )
+    return eqx.tree_at(lambda s: s.contact_mu, base, jnp.asarray(mu_c))
 
 
-def table1_config(contact: str, **options) -> TrialConfig:
+def table1_config(contact: str, base: PushSystem | None = None, **options) -> TrialConfig:
     """The `TrialConfig` of Table 1's rows of one contact type.
 
-    `contact` is `"frictionless"` or `"rolling"` (`table1_system`); `options` are
-    `TrialConfig`'s keyword arguments (e.g. `inverse="damped"`, `sensor`, `rtol`).
+    `contact` is `"frictionless"` or `"rolling"`, `base` the object (`table1_system`);
+    `options` are `TrialConfig`'s keyword arguments (e.g. `inverse="damped"`,
+    `sensor`, `rtol`).
     """
-    return TrialConfig(table1_system(contact), contact=contact, **options)
+    return TrialConfig(table1_system(contact, base), contact=contact, **options)
 
 
 def _newton(config: TrialConfig) -> AbstractEstimator:
@@ -99,12 +123,39 @@ def _newton(config: TrialConfig) -> AbstractEstimator:
     )
 
 
+def _nominal_noise(config: TrialConfig) -> float:
+    """The sensor's σ (degrees), or the paper's 0.5° for exact readings, whose
+    likelihood or filter still needs a nominal one."""
+    noise = float(config.sensor.noise) if config.sensor is not None else 0.0
+    return noise if noise > 0 else 0.5
+
+
+def _ekf(config: TrialConfig) -> AbstractEstimator:
+    return EKFEstimator(
+        config.system, Push([0.0, 0.0]), noise=_nominal_noise(config), contact=config.contact
+    )
+
+
+def _mle(config: TrialConfig, edges=None) -> AbstractEstimator:
+    rate = float(config.sensor.rate) if config.sensor is not None else 2000.0
+    return MLEEstimator(
+        config.system,
+        Push([0.0, 0.0]),
+        edges=edges,
+        noise=_nominal_noise(config),
+        sample_rate=rate,
+        contact=config.contact,
+    )
+
+
 #: The estimators `table1` runs by name: each maps the row's GHO `TrialConfig` (the
 #: default estimator, with the requested inverse) to the estimator to run on the same
 #: trials. Add an entry to run another estimator by name.
 TABLE1_ESTIMATORS: dict[str, Callable[[TrialConfig], AbstractEstimator]] = {
     "gho": lambda config: config.estimator,
     "newton": _newton,
+    "mle": _mle,
+    "ekf": _ekf,
 }
 
 
@@ -137,6 +188,8 @@ def table1(
     contacts=("frictionless", "rolling"),
     progress: Callable[[str, int, int], None] | None = None,
     block: int | None = None,
+    base: PushSystem | None = None,
+    edge: str = "known",
     **options,
 ) -> tuple[list[dict], dict[tuple, TrialResult]]:
     """Run Table 1: every row × estimator × inverse on the same trials per row.
@@ -144,13 +197,18 @@ def table1(
     **Arguments**
 
     - `num_trials`: trials per row (the paper's 30); `seed`: the PRNG seed.
-    - `estimators`: names in `TABLE1_ESTIMATORS` (`"gho"`, `"newton"`).
+    - `estimators`: names in `TABLE1_ESTIMATORS` (`"gho"`, `"newton"`, `"mle"`, `"ekf"`).
     - `inverses`: the GHO inverses to run (`"plain"`, `"damped"`); other estimators
       run once.
     - `rows`: the `Table1Row`s (default `PAPER_TABLE1`); `contacts` selects them by
       contact type.
     - `progress(label, done, total)`: called after each block of trials.
     - `block`: trials vmapped together per device (`run_trials`).
+    - `base`: the object, contact edge, finger and support friction (`table1_system`;
+      default `TABLE1_HEPTAGON`).
+    - `edge`: `"known"` (default) or `"auto"`: the MLE hypothesises every pushable
+      edge (`MLEEstimator(edges="auto")`), and the rows add `edge_accuracy`, the
+      fraction of trials whose final edge is the true one. Only `"mle"` can.
     - `options`: `TrialConfig`'s keyword arguments (e.g. `rtol`, `sensor`).
 
     Trials of the same contact type (and estimator and inverse) run as one batch
@@ -161,21 +219,32 @@ def table1(
     settings and the paper's numbers), sorted by row, and the raw `TrialResult`s by
     `(row index, estimator, inverse)`.
     """
-    base = jax.random.PRNGKey(seed)
+    root = jax.random.PRNGKey(seed)
     records, raw = [], {}
     unknown = [e for e in estimators if e not in TABLE1_ESTIMATORS]
     if unknown:
         raise InputError(f"estimators: {unknown} are not among {sorted(TABLE1_ESTIMATORS)}")
+    if edge not in ("known", "auto"):
+        raise InputError(f"edge: must be 'known' or 'auto', got {edge!r}")
+    if edge == "auto" and set(estimators) != {"mle"}:
+        raise InputError(
+            f"edge: 'auto' (the unknown-edge bank) is the mle estimator's; got {list(estimators)}"
+        )
     for contact in contacts:
         idx = [i for i, r in enumerate(rows) if r.contact == contact]
         if not idx:
             continue
         for estimator in estimators:
             for inverse in inverses if estimator == "gho" else ("plain",):
-                config = table1_config(contact, inverse=inverse, **options)
-                config = config.replace(estimator=TABLE1_ESTIMATORS[estimator](config))
+                config = table1_config(contact, base, inverse=inverse, **options)
+                chosen = (
+                    _mle(config, edges="auto")
+                    if edge == "auto"
+                    else TABLE1_ESTIMATORS[estimator](config)
+                )
+                config = config.replace(estimator=chosen)
                 parts = [
-                    table1_trials(config, rows[i], num_trials, jax.random.fold_in(base, i))
+                    table1_trials(config, rows[i], num_trials, jax.random.fold_in(root, i))
                     for i in idx
                 ]
                 batch = jax.tree.map(lambda *a: jnp.concatenate(a), *parts)
@@ -201,6 +270,11 @@ def table1(
                             "paper_mean_time": row.paper_mean_time,
                         }
                     )
+                    if edge == "auto":
+                        true_edge = int(config.system.edge)
+                        records[-1]["edge_accuracy"] = float(
+                            np.mean(np.asarray(part.edge) == true_edge)
+                        )
     order = {(r.contact, r.a_F, r.lam): i for i, r in enumerate(rows)}
     records.sort(key=lambda d: (order[(d["contact"], d["a_F"], d["lambda"])], d["estimator"]))
     return records, raw

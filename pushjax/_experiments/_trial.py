@@ -31,7 +31,9 @@ from .._estimators._base import (
     SolverSettings,
     full_state,
 )
+from .._estimators._mle import MLEData, MLEEstimator, mle_information
 from .._model._push import jump_times
+from .._types import Array
 from ._plant import (
     ESCAPE,
     STOP,
@@ -62,7 +64,30 @@ def estimator_trial(config: TrialConfig, trial: Trial) -> TrialResult:
     record = plant_record(config, trial)
     solver = SolverSettings(config.rtol, config.atol, config.max_steps)
     run = estimator.estimate(record.t, record.s_measured, record.valid, trial.estimate0, solver)
-    return trial_result(config, record, run)
+    return trial_result(config, record, run, crlb_u(config, trial, record))
+
+
+def crlb_u(config: TrialConfig, trial: Trial, record: PlantRecord) -> Array:
+    r"""The Cramér–Rao standard deviation of u at the record's last valid sample, cm.
+
+    The bound of any unbiased estimate from the same readings (`record.valid`, the
+    sensor's σ) when u₀ and s₀ are the unknowns and the object starts at rest relative
+    to the finger, as Table 1's trials do (`pushjax.mle_information` at the truth,
+    `trial.state0`). The information is computed for σ = 1° and scaled, since the
+    bound is proportional to σ. 0 for exact measurements (no sensor, or σ = 0).
+    """
+    if config.sensor is None:
+        return jnp.zeros(())
+    unit = MLEEstimator(
+        config.system, trial.push, noise=1.0, contact=config.contact, rtol=1e-8, atol=1e-8
+    )
+    data = MLEData(record.t, jnp.zeros_like(record.t), record.valid)
+    _, std = mle_information(unit, data, trial.state0[:2])
+    last = jnp.maximum(jnp.sum(record.valid) - 1, 0)
+    noise = config.sensor.noise
+    bound = std[last, 1] * jnp.where(noise > 0, noise, 1.0)
+    # A bound the data cannot give (singular information) is inf, never NaN.
+    return jnp.where(noise > 0, jnp.where(jnp.isfinite(bound), bound, jnp.inf), 0.0)
 
 
 def gho_trial(config: TrialConfig, trial: Trial) -> TrialResult:

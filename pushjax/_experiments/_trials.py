@@ -261,6 +261,13 @@ class TrialResult(NamedTuple):
     model stopped holding, s), `cone_broken`, `status` (neutral
     `pushjax.EstimatorStatus` flags), `flags` (the estimator's own flags, e.g.
     `pushjax.GHOStatus`), `num_steps`.
+
+    Uncertainty: `u_hat_std` `(K,)` the estimator's standard error of û (cm; inf for
+    estimators without one), `crlb_u` the Cramér–Rao standard deviation of u at the
+    last valid sample from the same readings (cm; `pushjax.mle_information` with
+    u₀ and s₀ unknown and the object starting at rest; 0 for exact measurements),
+    `plant_valid` (the plant stayed valid to the horizon), `edge` (the contact edge
+    the estimate refers to at the end: the system's own for estimators that know it).
     """
 
     t: Array
@@ -283,6 +290,10 @@ class TrialResult(NamedTuple):
     status: Array
     flags: Array
     num_steps: Array
+    u_hat_std: Array
+    crlb_u: Array
+    plant_valid: Array
+    edge: Array
 
 
 class PlantRecord(NamedTuple):

@@ -25,6 +25,7 @@ from ._geometry import Polygon as Polygon
 from ._geometry import world_vertices as world_vertices
 from ._initial_state import initial_state as initial_state
 from ._paper import PAPER_HEPTAGON as PAPER_HEPTAGON
+from ._paper import TABLE1_HEPTAGON as TABLE1_HEPTAGON
 from ._push import Push as Push
 from ._push import finger_motion as finger_motion
 from ._push import jump_times as jump_times

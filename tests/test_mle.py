@@ -1,0 +1,270 @@
+"""The maximum-likelihood estimator (`pushjax.MLEEstimator`), each part against something
+independent of it.
+
+- Linear least squares: the projected Levenberg–Marquardt steps and the Laplace
+  covariance against `numpy.linalg.lstsq` and σ²(AᵀA)⁻¹ written out.
+- Exact readings: the truth (from `pushjax.simulate`, the event-driven simulator)
+  recovered to 1e-6.
+- The forward sensitivities through the solve against central finite differences; the
+  Laplace covariance against the inverse of a finite-difference Hessian of the cost.
+- Coverage of the 95% intervals over seeds, within binomial bounds.
+- The edge bank on a polygon whose edges differ picks the true edge.
+- On-line use: causal, and its last update equals the all-samples fit.
+- Bad input: a clear error at construction; a failed solve: a status, never a NaN.
+"""
+
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import pushjax
+from pushjax._estimators._least_squares import projected_levenberg_marquardt
+from pushjax._estimators._mle import _covariance, _residual, initial_theta
+
+PUSH = pushjax.Push([0.0, 5.0])
+RATE = 2000.0
+
+
+def _system(contact):
+    return pushjax.table1_system(contact)
+
+
+def _readings(system, u0, duration, noise, key, push=PUSH):
+    """Sampled truth from the simulator, and readings with `noise` degrees."""
+    x0 = pushjax.initial_state(system, push, contact=u0, normal_angle=math.pi / 2)
+    sensor = pushjax.AngleSensor(rate=RATE, noise=max(noise, 1e-12))
+    times = pushjax.sample_times(sensor, duration)
+    traj = pushjax.simulate(
+        system, push, x0, duration, num_samples=times.shape[0], rtol=1e-11, atol=1e-11
+    )
+    assert bool(jnp.all(traj.valid))
+    np.testing.assert_allclose(traj.t, times, atol=1e-15)
+    if noise == 0:
+        s = traj.s
+    else:
+        s = pushjax.measure_angles(sensor, system.finger_radius, traj.s, key)
+    data = pushjax.MLEData(times, s, jnp.ones(times.shape, bool))
+    return x0, traj, data
+
+
+def test_linear_least_squares_matches_lstsq_and_covariance():
+    rng = np.random.default_rng(0)
+    A = rng.normal(size=(40, 3))
+    sigma = 0.3
+    y = A @ np.array([1.0, -2.0, 0.5]) + sigma * rng.normal(size=40)
+
+    def residual(p):
+        return (jnp.asarray(A) @ p - y) / sigma, (jnp.zeros(()), jnp.asarray(True))
+
+    p, r, J, *_ = jax.jit(
+        lambda p0: projected_levenberg_marquardt(residual, p0, 1.0, 30, lambda q: q)
+    )(jnp.zeros(3))
+    expected, *_ = np.linalg.lstsq(A, y, rcond=None)
+    np.testing.assert_allclose(p, expected, rtol=1e-10, atol=1e-12)
+    cov, singular = _covariance(J)
+    assert not bool(singular)
+    np.testing.assert_allclose(cov, sigma**2 * np.linalg.inv(A.T @ A), rtol=1e-10)
+
+
+def test_covariance_of_an_unseen_parameter_is_infinite():
+    J = jnp.array([[1.0, 0.0], [2.0, 0.0]])
+    cov, singular = _covariance(J)
+    assert bool(singular) and bool(jnp.all(jnp.isinf(cov)))
+
+
+@pytest.mark.parametrize("contact", ["frictionless", "rolling"])
+def test_exact_readings_recover_the_truth(contact):
+    system = _system(contact)
+    x0, traj, data = _readings(system, 1.3, 0.15, 0.0, None)
+    est = pushjax.MLEEstimator(system, PUSH, rtol=1e-11, atol=1e-11, restart_iterations=12)
+    guess = jnp.array([x0[0], -1.5, 0.0, x0[3]])[: est.order]
+    fit = jax.jit(lambda d, g: pushjax.mle_fit(est, d, g))(data, guess)
+    assert int(fit.status) == 0
+    np.testing.assert_allclose(fit.theta, x0[:2], atol=1e-6)
+    np.testing.assert_allclose(fit.states[:, 1], traj.u, atol=1e-6)
+    # The pose along the fit is the simulator's world pose.
+    np.testing.assert_allclose(fit.pose[:, 0], traj.x, atol=1e-5)
+    np.testing.assert_allclose(fit.pose[:, 2], traj.theta, atol=1e-5)
+
+
+def test_sensitivities_and_covariance_against_finite_differences():
+    system = _system("frictionless")
+    x0, _, data = _readings(system, 0.8, 0.1, 0.5, jax.random.PRNGKey(3))
+    est = pushjax.MLEEstimator(system, PUSH, rtol=1e-12, atol=1e-12)
+    mask = jnp.ones(data.times.shape, bool)
+    t1 = data.times[-1]
+
+    @jax.jit
+    def r(theta):
+        return _residual(est, theta, data, mask, t1)[0]
+
+    fit = jax.jit(lambda d: pushjax.mle_fit(est, d, x0))(data)
+    theta = fit.theta
+    J = jax.jit(jax.jacfwd(r))(theta)
+    h = 1e-5
+    for i in range(2):
+        e = jnp.zeros(2).at[i].set(h)
+        fd = (r(theta + e) - r(theta - e)) / (2 * h)
+        np.testing.assert_allclose(J[:, i], fd, rtol=1e-5, atol=1e-6 * float(jnp.max(jnp.abs(fd))))
+
+    def cost(q):
+        return 0.5 * float(jnp.sum(r(jnp.asarray(q)) ** 2))
+
+    # Hessian of ½|r|² by central differences of the cost alone (no derivative code).
+    steps = np.array([1e-4, 1e-3])
+    H = np.zeros((2, 2))
+    t = np.asarray(theta)
+    for i in range(2):
+        for j in range(2):
+            ei = np.eye(2)[i] * steps[i]
+            ej = np.eye(2)[j] * steps[j]
+            H[i, j] = (
+                cost(t + ei + ej) - cost(t + ei - ej) - cost(t - ei + ej) + cost(t - ei - ej)
+            ) / (4 * steps[i] * steps[j])
+    # The Laplace covariance is the Gauss–Newton one: it leaves out Σ rᵢ∇²rᵢ, which is
+    # small beside JᵀJ at a good fit.
+    np.testing.assert_allclose(fit.covariance, np.linalg.inv(H), rtol=0.05)
+
+
+def test_intervals_cover_the_truth_at_their_rate():
+    system = _system("frictionless")
+    est = pushjax.MLEEstimator(system, PUSH)
+    num = 48
+    keys = jax.random.split(jax.random.PRNGKey(11), num)
+    u0s = jnp.linspace(-1.8, 1.8, num)
+    _, _, data = _readings(system, 0.5, 0.3, 0.0, None)
+    # Readings for each trial: the simulator's truth plus the sensor's noise.
+    truths = []
+    for u0 in np.asarray(u0s):
+        _, traj, _ = _readings(system, float(u0), 0.3, 0.0, None)
+        truths.append(np.asarray(traj.s))
+    s_true = jnp.asarray(np.stack(truths))
+    sensor = pushjax.AngleSensor(rate=RATE, noise=0.5)
+    s_meas = jax.vmap(lambda s, k: pushjax.measure_angles(sensor, 1.0, s, k))(s_true, keys)
+
+    @jax.jit
+    def fit_all(s_meas):
+        def fit(s):
+            d = data._replace(s=s)
+            return pushjax.mle_fit(est, d, jnp.full(4, jnp.nan))
+
+        return jax.vmap(fit)(s_meas)
+
+    fits = fit_all(s_meas)
+    err = np.abs(np.asarray(fits.theta[:, 1]) - np.asarray(u0s))
+    std = np.asarray(fits.theta_std[:, 1])
+    assert np.all(np.isfinite(std))
+    covered = int(np.sum(err <= 1.959964 * std))
+    # Binomial(48, 0.95): P(X <= 40) < 0.3%, so 41..48 is the 99.7% acceptance region.
+    assert covered >= 41, (covered, np.round(err / std, 2).tolist(), np.round(err, 4).tolist())
+
+
+def test_edge_bank_picks_the_true_edge():
+    # An irregular pentagon: its pushable edges differ in length and distance.
+    poly = [[0.0, 0.0], [7.0, 0.0], [8.0, 4.0], [3.0, 7.5], [-1.5, 3.5]]
+    true_edge = 0
+    base = pushjax.PushSystem(poly, edge=true_edge, finger_radius=1.0, support_mu=0.3)
+    u0 = 0.4 * float(base.u_lo) + 0.6 * float(base.u_hi)
+    # A push that accelerates for 0.5 s: the edges' d and extent show in the turning.
+    push = pushjax.Push([0.0, 5.0], [[0.5, 0.0, 10.0]])
+    _, _, data = _readings(base, u0, 0.6, 0.5, jax.random.PRNGKey(5), push=push)
+    est = pushjax.MLEEstimator(base, push)
+    edges = pushjax.pushable_edges(base)
+    assert len(edges) >= 3
+    bank = jax.jit(lambda d: pushjax.mle_edge_bank(est, d))(data)
+    probs = np.asarray(bank.probabilities)
+    assert abs(probs.sum() - 1.0) < 1e-12
+    assert int(bank.best) == true_edge, probs
+    assert probs[list(edges).index(true_edge)] > 0.9
+
+
+def test_online_edge_bank_reports_the_true_edge_and_its_estimates():
+    poly = [[0.0, 0.0], [7.0, 0.0], [8.0, 4.0], [3.0, 7.5], [-1.5, 3.5]]
+    base = pushjax.PushSystem(poly, edge=0, finger_radius=1.0, support_mu=0.3)
+    push = pushjax.Push([0.0, 5.0], [[0.5, 0.0, 10.0]])
+    u0 = 0.4 * float(base.u_lo) + 0.6 * float(base.u_hi)
+    _, traj, data = _readings(base, u0, 0.6, 0.5, jax.random.PRNGKey(5), push=push)
+    bank = pushjax.MLEEstimator(base, push, edges=(2, 0), update_interval=0.1)
+    known = pushjax.MLEEstimator(base, push, update_interval=0.1)
+    start = jnp.full(4, jnp.nan)
+    run = jax.jit(lambda d: pushjax.mle_estimate(bank, d, start))(data)
+    alone = jax.jit(lambda d: pushjax.mle_estimate(known, d, start))(data)
+    assert int(run.edge) == 0
+    probs = np.asarray(run.details.edge_probabilities)
+    assert probs[1] > 0.9 and abs(probs.sum() - 1) < 1e-12
+    np.testing.assert_allclose(run.states[-1], alone.states[-1], atol=1e-9)
+    assert abs(float(run.states[-1, 1] - traj.u[-1])) < 0.05
+
+
+def test_online_estimates_are_causal_and_end_at_the_full_fit():
+    system = _system("rolling")
+    x0, traj, data = _readings(system, -0.7, 0.12, 0.5, jax.random.PRNGKey(2))
+    est = pushjax.MLEEstimator(system, PUSH, update_interval=0.02)
+    guess = jnp.array([x0[0], 1.5, 0.0])
+    run = jax.jit(lambda d: pushjax.mle_estimate(est, d, guess))(data)
+    fit = jax.jit(lambda d: pushjax.mle_fit(est, d, guess))(data)
+    assert int(run.status) == 0
+    np.testing.assert_allclose(run.states[-1], fit.states[-1], atol=1e-6)
+    np.testing.assert_allclose(run.std[-1], fit.states_std[-1], rtol=1e-4)
+    # Changing the readings after sample 100 leaves the estimates up to sample 99 alone
+    # (the update at 80 predicts to 119; samples 80..99 come from it).
+    later = data._replace(s=data.s.at[100:].add(0.3))
+    run2 = jax.jit(lambda d: pushjax.mle_estimate(est, d, guess))(later)
+    np.testing.assert_array_equal(run.states[:100], run2.states[:100])
+    assert not np.allclose(run.states[-1], run2.states[-1])
+
+
+def test_bad_input_is_a_clear_error():
+    system = _system("frictionless")
+    with pytest.raises(pushjax.InputError, match="mle.noise"):
+        pushjax.MLEEstimator(system, PUSH, noise=0.0)
+    with pytest.raises(pushjax.InputError, match="mle.fit"):
+        pushjax.MLEEstimator(system, PUSH, fit=("friction",))
+    with pytest.raises(pushjax.InputError, match="mle.fit"):
+        pushjax.MLEEstimator(system, PUSH, fit=("force_offset",))
+    with pytest.raises(pushjax.InputError, match="mle.initial"):
+        pushjax.MLEEstimator(system, PUSH, initial="guess")
+    with pytest.raises(pushjax.InputError, match="mle.contact"):
+        pushjax.MLEEstimator(pushjax.PushSystem(pushjax.PAPER_HEPTAGON, contact_mu=0.2), PUSH)
+    with pytest.raises(pushjax.InputError, match="mle.edges"):
+        pushjax.MLEEstimator(system, PUSH, edges=(0, 99))
+    with pytest.raises(pushjax.InputError, match="mle.edges"):
+        pushjax.MLEEstimator(system, PUSH, edges="all")
+    est = pushjax.MLEEstimator(system, PUSH)
+    with pytest.raises(pushjax.InputError, match="mle.edges"):
+        pushjax.mle_edge_bank(est, (jnp.zeros(3), jnp.zeros(3), jnp.ones(3, bool)), edges=(99,))
+
+
+def test_failed_solves_give_a_status_not_a_nan():
+    system = _system("frictionless")
+    x0, _, data = _readings(system, 0.5, 0.05, 0.5, jax.random.PRNGKey(0))
+    starved = pushjax.MLEEstimator(system, PUSH, max_steps=2)
+    run = jax.jit(lambda d: pushjax.mle_estimate(starved, d, x0))(data)
+    assert int(run.status) & int(pushjax.EstimatorStatus.FAILED)
+    assert int(run.flags) & int(pushjax.MLEStatus.FAILED)
+    assert bool(jnp.all(jnp.isfinite(run.states)))
+    est = pushjax.MLEEstimator(system, PUSH)
+    nan_data = data._replace(s=data.s.at[10].set(jnp.nan))
+    fit = jax.jit(lambda d: pushjax.mle_fit(est, d, x0))(nan_data)
+    assert int(fit.status) & int(pushjax.MLEStatus.FAILED)
+    # The same NaN sample marked invalid is simply left out.
+    fit = jax.jit(lambda d: pushjax.mle_fit(est, d, x0))(
+        nan_data._replace(valid=nan_data.valid.at[10].set(False))
+    )
+    assert int(fit.status) == 0 and bool(jnp.all(jnp.isfinite(fit.theta)))
+
+
+def test_information_matches_the_fit_curvature_at_the_truth():
+    system = _system("rolling")
+    x0, _, data = _readings(system, 1.0, 0.1, 0.0, None)
+    est = pushjax.MLEEstimator(system, PUSH)
+    theta = initial_theta(est, x0)
+    F, std = pushjax.mle_information(est, data, theta)
+    # Exact readings: the fit sits at the truth, where its JᵀJ is the information.
+    fit = pushjax.mle_fit(est, data, x0)
+    np.testing.assert_allclose(np.linalg.inv(np.asarray(F)), fit.covariance, rtol=1e-4)
+    np.testing.assert_allclose(std[-1], fit.states_std[-1], rtol=1e-4)
+    assert float(std[-1, 1]) > 0
