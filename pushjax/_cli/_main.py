@@ -9,6 +9,11 @@ or value; `ScenarioError`, `RecordingError` and `CLIError` are subclasses), or
 `pushjax: error: ...`, on stderr and exit with code 2, without a traceback. Any other
 exception is a bug: it propagates with its traceback. `--debug` (before or after the
 command) prints the traceback of an input error too.
+
+Every command compiles into JAX's persistent compilation cache (`pushjax._cli._cache`:
+`$PUSHJAX_CACHE_DIR`, else `~/.cache/pushjax/jax`), so that a later run with the same
+settings does not compile again; `--no-cache` (before or after the command) or
+`PUSHJAX_NO_CACHE=1` switches it off.
 """
 
 from __future__ import annotations
@@ -19,6 +24,7 @@ import sys
 import traceback
 
 from .._errors import InputError
+from ._cache import configure_compile_cache
 
 __all__ = ["CLIError", "main"]
 
@@ -39,16 +45,25 @@ class CLIError(InputError):
 
 
 class _Parser(argparse.ArgumentParser):
-    """`argparse` with one-line errors (`CLIError`) and a `--debug` flag on every parser."""
+    """`argparse` with one-line errors (`CLIError`), and `--debug` and `--no-cache` flags
+    on every parser."""
 
     def __init__(self, *args, **kwargs):
         super().__init__(*args, **kwargs)
-        # SUPPRESS: a sub-parser's default must not overwrite a `--debug` given earlier.
+        # SUPPRESS: a sub-parser's default must not overwrite a flag given earlier.
         self.add_argument(
             "--debug",
             action="store_true",
             default=argparse.SUPPRESS,
             help="show the full traceback of an error",
+        )
+        self.add_argument(
+            "--no-cache",
+            action="store_true",
+            default=argparse.SUPPRESS,
+            help="do not read or write the persistent compilation cache (also: "
+            "PUSHJAX_NO_CACHE=1; default directory: $PUSHJAX_CACHE_DIR, else "
+            "~/.cache/pushjax/jax)",
         )
 
     def error(self, message):  # one line, exit 2, as for every other user error
@@ -88,6 +103,7 @@ def main(argv: list[str] | None = None) -> int:
         if getattr(args, "run", None) is None:
             parser.print_help()
             return 2
+        configure_compile_cache(no_cache=getattr(args, "no_cache", False))
         return int(args.run(args) or 0)
     except (InputError, OSError) as e:
         if _wants_debug(argv):

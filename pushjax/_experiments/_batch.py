@@ -1,18 +1,19 @@
-"""Batched execution of trials: vmapped blocks, in sequence on each device, sharded.
+"""Batched execution of trials: vmapped blocks, one block per device at a time, sharded.
 
 `run_trials` runs any estimator's trials (`pushjax.estimator_trial`): vmapped over
-blocks of trials, the blocks in sequence on each device (`lax.scan`), and the batch
-sharded over all local devices (`jax.shard_map` on a 1-D mesh; one device works too).
+blocks of trials, one block on each local device at a time (`jax.shard_map` on a 1-D
+mesh; one device works too), the blocks in sequence from Python. Each step is a call
+of the same jitted function, so the batch compiles once; progress is reported between
+the calls, so the compiled program has no host callback and JAX's persistent
+compilation cache can store it.
 """
 
 from __future__ import annotations
 
-import threading
 from collections.abc import Callable
 
 import equinox as eqx
 import jax
-import jax.numpy as jnp
 import numpy as np
 from jax.sharding import Mesh, NamedSharding
 from jax.sharding import PartitionSpec as P
@@ -28,36 +29,16 @@ def _mesh() -> Mesh:
 
 
 @eqx.filter_jit
-def _run_sharded(fn, config, trials, block: int, mesh: Mesh):
-    def local(trials_local):
-        count = jax.tree.leaves(trials_local)[0].shape[0]
-        blocks = jax.tree.map(
-            lambda a: a.reshape(count // block, block, *a.shape[1:]), trials_local
-        )
+def _run_step(fn, config, trials, mesh: Mesh):
+    """One block of trials on each device: `trials` is `devices × block` long."""
 
-        def body(carry, blk):
-            out = jax.vmap(lambda tr: fn(config, tr))(blk)
-            jax.debug.callback(_report_progress, out.outcome)
-            return carry, out
-
-        _, out = jax.lax.scan(body, 0, blocks)
-        return jax.tree.map(lambda a: a.reshape(count, *a.shape[2:]), out)
+    def local(block):
+        return jax.vmap(lambda tr: fn(config, tr))(block)
 
     # check_vma=False: diffrax initialises its loop carries from unsharded constants.
     return jax.shard_map(
         local, mesh=mesh, in_specs=P("trials"), out_specs=P("trials"), check_vma=False
     )(trials)
-
-
-# The progress callback of the run in flight (one at a time: `run_trials` holds the lock).
-_PROGRESS: list[Callable[[int], None] | None] = [None]
-_RUN_LOCK = threading.Lock()
-
-
-def _report_progress(outcome):
-    callback = _PROGRESS[0]
-    if callback is not None:
-        callback(int(np.size(outcome)))
 
 
 def run_trials(
@@ -71,12 +52,14 @@ def run_trials(
     `TrialResult` (NumPy).
 
     The batch is padded to a multiple of `devices × block` (padding repeats the first
-    trial and is dropped), sharded over `jax.devices()` with a 1-D mesh, and on each
-    device run `block` trials at a time (vmapped), block after block (`lax.scan`).
-    Results do not depend on the device count or `block`. `block` defaults to the
-    whole local batch on accelerators and to 8 on CPU, where a vmapped batch runs
-    until its slowest trial finishes. `progress(done, total)` is called after each
-    block (from JAX's callback thread).
+    trial and is dropped) and split evenly over `jax.devices()` (a 1-D mesh): device
+    `d` takes the `d`-th contiguous share. Each device runs its share `block` trials at
+    a time (vmapped), block after block; block `j` of every device runs in the `j`-th
+    call of one jitted, sharded function (compiled once per config and shape). Results
+    do not depend on the device count or `block`. `block` defaults to the whole local
+    batch on accelerators and to 8 on CPU, where a vmapped batch runs until its slowest
+    trial finishes. `progress(done, total)` is called after each step (one block per
+    device), from the calling thread.
     """
     leaves = jax.tree.leaves(trials)
     total = int(leaves[0].shape[0])
@@ -86,27 +69,32 @@ def run_trials(
     if block is None:
         block = 8 if jax.default_backend() == "cpu" else per_device
     block = max(1, min(int(block), per_device))
-    per_device = -(-per_device // block) * block
-    padded = per_device * ndev
-    if padded != total:
-        trials = jax.tree.map(
-            lambda a: jnp.concatenate([a, jnp.broadcast_to(a[:1], (padded - total, *a.shape[1:]))]),
-            trials,
-        )
+    steps = -(-per_device // block)
+    padded = steps * block * ndev
+
+    def split(a):
+        # (padded, ...) -> (steps, devices * block, ...): step j holds block j of every
+        # device's contiguous share, device-major, as the sharding splits it.
+        a = np.asarray(a)
+        if padded != total:
+            a = np.concatenate([a, np.broadcast_to(a[:1], (padded - total, *a.shape[1:]))])
+        a = a.reshape(ndev, steps, block, *a.shape[1:]).swapaxes(0, 1)
+        return a.reshape(steps, ndev * block, *a.shape[3:])
+
+    host = jax.tree.map(split, trials)
     sharding = NamedSharding(mesh, P("trials"))
-    trials = jax.device_put(trials, sharding)
-    done = [0]
-
-    def bump(count):
-        done[0] += count
+    parts = []
+    for j in range(steps):
+        step = jax.device_put(jax.tree.map(lambda a, j=j: a[j], host), sharding)
+        # Waiting for each step before the next (np.asarray) costs the devices only the
+        # host's copy of one step's results, and reports progress as the steps finish.
+        parts.append(jax.tree.map(np.asarray, _run_step(estimator_trial, config, step, mesh)))
         if progress is not None:
-            progress(min(done[0], total), total)
+            progress(min((j + 1) * block * ndev, total), total)
 
-    with _RUN_LOCK:
-        _PROGRESS[0] = bump
-        try:
-            out = _run_sharded(estimator_trial, config, trials, block, mesh)
-            out = jax.tree.map(lambda a: np.asarray(a)[:total], out)
-        finally:
-            _PROGRESS[0] = None
-    return out
+    def join(*steps_out):
+        # Inverse of `split`: back to (padded, ...) in the original order, then unpad.
+        a = np.stack(steps_out).reshape(steps, ndev, block, *steps_out[0].shape[1:])
+        return a.swapaxes(0, 1).reshape(padded, *a.shape[3:])[:total]
+
+    return jax.tree.map(join, *parts)
