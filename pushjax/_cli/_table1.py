@@ -202,8 +202,9 @@ def run_table1(args) -> dict:
             print(f"[table1] {label}: {done}/{total} trials ({now:.0f} s)", file=sys.stderr)
 
     print(
-        f"[table1] {args.trials} trials per row on {len(jax.devices())} device(s); compiling "
-        "(about a minute per contact type on a laptop CPU) ...",
+        f"[table1] {args.trials} trials per row on {len(jax.devices())} device(s); tracing and "
+        "compiling (about a minute per contact type and estimator on a laptop CPU, less when "
+        "the compile cache has them) ...",
         file=sys.stderr,
     )
     records, _ = table1(
