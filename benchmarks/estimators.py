@@ -130,12 +130,13 @@ def targets(rows):
     for r in rows:
         if r["estimator"] != "mle" or r["noise"] != 0.5:
             continue
-        need = r["plant_valid"] - 1 if r["plant_valid"] >= 29 else r["plant_valid"]
+        # "At least 29 of 30 of the trials where the plant stays valid", as a fraction.
+        need = math.ceil(r["plant_valid"] * 29 / 30)
         out.append(
             {
                 "row": f"{r['contact']} a_F={r['a_F']:g} λ={r['lambda']:g}",
                 "converged/valid": f"{r['converged_valid']}/{r['plant_valid']}",
-                "converged_ok": r["converged_valid"] >= min(29, need),
+                "converged_ok": r["converged_valid"] >= need,
                 "rmse/crlb": r["rmse_over_crlb"],
                 "rmse_ok": r["rmse_over_crlb"] is not None and r["rmse_over_crlb"] <= 1.25,
                 "coverage": r["coverage"],
