@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import abc
 import enum
+import math
 from typing import Any, NamedTuple
 
 import diffrax
@@ -29,6 +30,7 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 
+from .._errors import InputError
 from .._model._dynamics import contact_frame
 from .._model._push import Push, finger_motion, jump_times
 from .._model._system import PushSystem
@@ -44,6 +46,19 @@ __all__ = [
     "EstimatorStatus",
     "SolverSettings",
 ]
+
+
+def positive_number(value, where: str, *, allow_zero: bool = False) -> float:
+    """`value` as a float, checked finite and > 0 (≥ 0 with `allow_zero`), at
+    construction outside jit; otherwise `pushjax.InputError` naming `where`."""
+    try:
+        x = float(value)
+    except (TypeError, ValueError):
+        raise InputError(f"{where}: must be a number, got {value!r}") from None
+    if not math.isfinite(x) or x < 0 or (x == 0 and not allow_zero):
+        bound = ">= 0" if allow_zero else "> 0"
+        raise InputError(f"{where}: must be a finite number {bound}, got {value!r}")
+    return x
 
 
 class EstimatorStatus(enum.IntFlag):

@@ -63,7 +63,14 @@ from .._model._push import Push, finger_motion, jump_times
 from .._model._system import PushSystem, known_contact
 from .._simulation._solve import solve_fixed_mode
 from .._types import Array
-from ._base import AbstractEstimator, EstimatorRun, EstimatorStatus, escape_distance, full_state
+from ._base import (
+    AbstractEstimator,
+    EstimatorRun,
+    EstimatorStatus,
+    escape_distance,
+    full_state,
+    positive_number,
+)
 
 __all__ = [
     "EKFDetails",
@@ -282,17 +289,6 @@ DEFAULT_OMEGA_STD = 0.5
 DEFAULT_VELOCITY_STD = 1.0
 
 
-def _number(value, where: str, *, allow_zero: bool) -> float:
-    try:
-        x = float(value)
-    except (TypeError, ValueError):
-        raise InputError(f"{where}: must be a number, got {value!r}") from None
-    if not math.isfinite(x) or x < 0 or (x == 0 and not allow_zero):
-        bound = ">= 0" if allow_zero else "> 0"
-        raise InputError(f"{where}: must be a finite number {bound}, got {value!r}")
-    return x
-
-
 def _vector(value, n: int, where: str, *, allow_zero: bool, names: tuple[str, ...]) -> Array:
     try:
         v = np.asarray(value, dtype=np.float64)
@@ -301,7 +297,7 @@ def _vector(value, n: int, where: str, *, allow_zero: bool, names: tuple[str, ..
     if v.shape != (n,):
         raise InputError(f"{where}: must be {n} numbers {names}, got shape {v.shape}")
     for name, x in zip(names, v, strict=True):
-        _number(x, f"{where}.{name}", allow_zero=allow_zero)
+        positive_number(x, f"{where}.{name}", allow_zero=allow_zero)
     return jnp.asarray(v)
 
 
@@ -366,7 +362,7 @@ class EKFEstimator(AbstractEstimator):
         contact = known_contact(system, contact, "ekf.contact", "the EKF")
         n = 4 if contact == "frictionless" else 3
         names = ("s", "u", "omega", "v_T")[:n]
-        noise = _number(noise, "ekf.noise", allow_zero=False)
+        noise = positive_number(noise, "ekf.noise", allow_zero=False)
         if process_noise is None:
             process_noise = DEFAULT_PROCESS_NOISE[:n]
         process_noise = _vector(process_noise, n, "ekf.process_noise", allow_zero=True, names=names)
@@ -384,8 +380,8 @@ class EKFEstimator(AbstractEstimator):
         self.process_noise = process_noise
         self.initial_std = initial_std
         self.contact = contact
-        self.rtol = _number(rtol, "ekf.rtol", allow_zero=False)
-        self.atol = _number(atol, "ekf.atol", allow_zero=False)
+        self.rtol = positive_number(rtol, "ekf.rtol", allow_zero=False)
+        self.atol = positive_number(atol, "ekf.atol", allow_zero=False)
         self.max_steps = int(max_steps)
 
     @property

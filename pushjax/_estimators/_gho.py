@@ -62,7 +62,6 @@ singularity robustness", J. Dyn. Sys. Meas. Control 108, 1986.
 from __future__ import annotations
 
 import enum
-import math
 from typing import ClassVar, NamedTuple
 
 import diffrax
@@ -82,7 +81,7 @@ from .._model._push import Push, finger_motion, jump_times
 from .._model._system import PushSystem, known_contact
 from .._observability._lie import lie_derivatives
 from .._types import Array
-from ._base import AbstractContinuousObserver, EstimatorStatus
+from ._base import AbstractContinuousObserver, EstimatorStatus, positive_number
 from ._gain import gho_gain
 
 __all__ = [
@@ -120,14 +119,6 @@ class GHOStatus(enum.IntFlag):
     @property
     def label(self) -> str:
         return "|".join(f.name.lower() for f in GHOStatus if f and f in self) or "ok"
-
-
-def _positive(value, where: str, *, allow_zero=False) -> float:
-    x = float(value)
-    if not math.isfinite(x) or x < 0 or (x == 0 and not allow_zero):
-        bound = ">= 0" if allow_zero else "> 0"
-        raise InputError(f"{where}: must be a finite number {bound}, got {value!r}")
-    return x
 
 
 class GHOObserver(AbstractContinuousObserver):
@@ -189,14 +180,14 @@ class GHOObserver(AbstractContinuousObserver):
             )
         self.system = system
         self.push = push
-        self.lam = jnp.asarray(_positive(lam, "observer.lambda", allow_zero=True))
-        self.guard = jnp.asarray(_positive(guard, "observer.guard"))
-        self.damping = jnp.asarray(_positive(damping, "observer.damping"))
+        self.lam = jnp.asarray(positive_number(lam, "observer.lambda", allow_zero=True))
+        self.guard = jnp.asarray(positive_number(guard, "observer.guard"))
+        self.damping = jnp.asarray(positive_number(damping, "observer.damping"))
         self.damping_threshold = jnp.asarray(
-            _positive(damping_threshold, "observer.damping_threshold")
+            positive_number(damping_threshold, "observer.damping_threshold")
         )
-        self.near_singular = jnp.asarray(_positive(near_singular, "observer.near_singular"))
-        self.singular = jnp.asarray(_positive(singular, "observer.singular"))
+        self.near_singular = jnp.asarray(positive_number(near_singular, "observer.near_singular"))
+        self.singular = jnp.asarray(positive_number(singular, "observer.singular"))
         self.contact = contact
         self.inverse = inverse
         self.map_inputs = map_inputs

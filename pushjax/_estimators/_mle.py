@@ -72,7 +72,6 @@ failed update keeps the previous solution; the outputs stay finite.
 from __future__ import annotations
 
 import enum
-import math
 from typing import ClassVar, NamedTuple
 
 import diffrax
@@ -98,7 +97,7 @@ from .._sensing._force_sensor import (
 )
 from .._simulation._solve import solve_fixed_mode
 from .._types import Array
-from ._base import AbstractEstimator, EstimatorRun, EstimatorStatus, full_state
+from ._base import AbstractEstimator, EstimatorRun, EstimatorStatus, full_state, positive_number
 from ._least_squares import projected_levenberg_marquardt
 
 __all__ = [
@@ -146,16 +145,6 @@ class MLEStatus(enum.IntFlag):
     @property
     def label(self) -> str:
         return "|".join(f.name.lower() for f in MLEStatus if f and f in self) or "ok"
-
-
-def _positive(value, where: str) -> float:
-    try:
-        x = float(value)
-    except (TypeError, ValueError):
-        raise InputError(f"{where}: must be a number, got {value!r}") from None
-    if not (math.isfinite(x) and x > 0):
-        raise InputError(f"{where}: must be a finite number > 0, got {value!r}")
-    return x
 
 
 def _count(value, where: str, minimum: int) -> int:
@@ -252,7 +241,7 @@ class MLEEstimator(AbstractEstimator):
     ):
         self.system = system
         self.push = push
-        self.noise = jnp.asarray(_positive(noise, "mle.noise"))
+        self.noise = jnp.asarray(positive_number(noise, "mle.noise"))
         self.contact = known_contact(system, contact, "mle.contact", "the estimator")
         if initial not in INITIALS:
             raise InputError(f"mle.initial: must be one of {INITIALS}, got {initial!r}")
@@ -278,18 +267,18 @@ class MLEEstimator(AbstractEstimator):
         if force_sensor is not None and not isinstance(force_sensor, ForceSensor):
             raise InputError(f"mle.force_sensor: must be a ForceSensor, got {force_sensor!r}")
         self.force_sensor = ForceSensor() if force_sensor is None else force_sensor
-        self.force_noise = jnp.asarray(_positive(force_noise, "mle.force_noise"))
-        self.sample_rate = _positive(sample_rate, "mle.sample_rate")
-        interval = _positive(update_interval, "mle.update_interval")
+        self.force_noise = jnp.asarray(positive_number(force_noise, "mle.force_noise"))
+        self.sample_rate = positive_number(sample_rate, "mle.sample_rate")
+        interval = positive_number(update_interval, "mle.update_interval")
         self.update_interval = max(1, round(interval * self.sample_rate))
         self.iterations = _count(iterations, "mle.iterations", 1)
         self.restart_iterations = _count(restart_iterations, "mle.restart_iterations", 1)
         self.final_iterations = _count(final_iterations, "mle.final_iterations", 1)
         self.starts = _count(starts, "mle.starts", 1)
-        self.damping = jnp.asarray(_positive(damping, "mle.damping"))
-        self.omega_bound = jnp.asarray(_positive(omega_bound, "mle.omega_bound"))
-        self.rtol = _positive(rtol, "mle.rtol")
-        self.atol = _positive(atol, "mle.atol")
+        self.damping = jnp.asarray(positive_number(damping, "mle.damping"))
+        self.omega_bound = jnp.asarray(positive_number(omega_bound, "mle.omega_bound"))
+        self.rtol = positive_number(rtol, "mle.rtol")
+        self.atol = positive_number(atol, "mle.atol")
         self.max_steps = _count(max_steps, "mle.max_steps", 1)
         self.edges = None if edges is None else _checked_edges(system, edges)
 

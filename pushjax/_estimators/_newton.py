@@ -72,7 +72,6 @@ the same trials (`pushjax.run_trials` with `TrialConfig(estimator=NewtonEstimato
 from __future__ import annotations
 
 import enum
-import math
 from typing import ClassVar, NamedTuple
 
 import diffrax
@@ -87,7 +86,7 @@ from .._model._push import Push, finger_motion, jump_times
 from .._model._system import PushSystem, known_contact
 from .._simulation._solve import solve_fixed_mode
 from .._types import Array
-from ._base import AbstractEstimator, EstimatorRun, EstimatorStatus, full_state
+from ._base import AbstractEstimator, EstimatorRun, EstimatorStatus, full_state, positive_number
 from ._least_squares import projected_levenberg_marquardt
 
 __all__ = [
@@ -125,16 +124,6 @@ class NewtonStatus(enum.IntFlag):
     @property
     def label(self) -> str:
         return "|".join(f.name.lower() for f in NewtonStatus if f and f in self) or "ok"
-
-
-def _positive(value, where: str) -> float:
-    try:
-        x = float(value)
-    except (TypeError, ValueError):
-        raise InputError(f"{where}: must be a number, got {value!r}") from None
-    if not (math.isfinite(x) and x > 0):
-        raise InputError(f"{where}: must be a finite number > 0, got {value!r}")
-    return x
 
 
 class NewtonEstimator(AbstractEstimator):
@@ -224,9 +213,9 @@ class NewtonEstimator(AbstractEstimator):
         pose_starts: int = 8,
         pose_iterations: int = 10,
     ):
-        sample_rate = _positive(sample_rate, "newton.sample_rate")
-        w = round(_positive(window, "newton.window") * sample_rate)
-        s = round(_positive(stride, "newton.stride") * sample_rate)
+        sample_rate = positive_number(sample_rate, "newton.sample_rate")
+        w = round(positive_number(window, "newton.window") * sample_rate)
+        s = round(positive_number(stride, "newton.stride") * sample_rate)
         if w < 2:
             raise InputError(
                 f"newton.window: {window} s is {w} samples at {sample_rate:g} Hz; a window "
@@ -245,15 +234,15 @@ class NewtonEstimator(AbstractEstimator):
             raise InputError(f"newton.solver: must be one of {SOLVERS}, got {solver!r}")
         self.system = system
         self.push = push
-        self.damping = jnp.asarray(_positive(damping, "newton.damping"))
+        self.damping = jnp.asarray(positive_number(damping, "newton.damping"))
         self.residual_tolerance = jnp.asarray(
-            _positive(residual_tolerance, "newton.residual_tolerance")
+            positive_number(residual_tolerance, "newton.residual_tolerance")
         )
-        self.omega_bound = jnp.asarray(_positive(omega_bound, "newton.omega_bound"))
+        self.omega_bound = jnp.asarray(positive_number(omega_bound, "newton.omega_bound"))
         self.velocity_bound = (
             None
             if velocity_bound is None
-            else jnp.asarray(_positive(velocity_bound, "newton.velocity_bound"))
+            else jnp.asarray(positive_number(velocity_bound, "newton.velocity_bound"))
         )
         self.window = w
         self.stride = s
@@ -261,8 +250,8 @@ class NewtonEstimator(AbstractEstimator):
         self.first_iterations = int(first_iterations)
         self.sample_rate = sample_rate
         self.contact = contact
-        self.rtol = _positive(rtol, "newton.rtol")
-        self.atol = _positive(atol, "newton.atol")
+        self.rtol = positive_number(rtol, "newton.rtol")
+        self.atol = positive_number(atol, "newton.atol")
         self.max_steps = int(max_steps)
         self.solver = solver
         if initial not in INITIALS:
