@@ -11,6 +11,8 @@ radius = 1.0
 support = 0.3                 # μ
 contact = 0.0                 # μ_c: 0 = frictionless, "inf" = rolling only
 gravity = 981.0               # optional (default 981)
+pressure = 0.0                # optional support pressure β in [0, 1] (default 0, uniform):
+                              # the share of the weight on point supports at the vertices
 [push]
 velocity = [0.0, 5.0]         # finger velocity at t = 0, world frame, cm/s
 acceleration = [[0.5, 0.0, 10.0]]   # optional segments [duration, ax, ay]; zero afterwards
@@ -39,7 +41,7 @@ from .._errors import InputError
 from .._model import Push, PushSystem, initial_state
 from .._types import Array
 
-__all__ = ["ScenarioError", "load_scenario"]
+__all__ = ["ScenarioError", "load_object", "load_scenario"]
 
 
 class ScenarioError(InputError):
@@ -49,7 +51,7 @@ class ScenarioError(InputError):
 _SCHEMA: dict[str, dict[str, bool]] = {  # section -> key -> required
     "object": {"vertices": True, "contact_edge": True, "mass": False},
     "finger": {"radius": True},
-    "friction": {"support": True, "contact": True, "gravity": False},
+    "friction": {"support": True, "contact": True, "gravity": False, "pressure": False},
     "push": {"velocity": True, "acceleration": False, "duration": True},
     "initial": {
         "contact": True,
@@ -108,6 +110,7 @@ _TYPES = {
     "friction.support": "number",
     "friction.contact": "mu_c",
     "friction.gravity": "number",
+    "friction.pressure": "number",
     "push.velocity": "pair",
     "push.acceleration": "triples",
     "push.duration": "number",
@@ -127,7 +130,12 @@ def parse_scenario(data: dict[str, Any], source: str = "<scenario>") -> Scenario
         raise ScenarioError(f"{source}: {e}") from e
 
 
-def _parse(data: dict[str, Any]) -> Scenario:
+#: The sections that describe the object, the finger and the friction (what
+#: `pushjax estimate` needs: its push and initial contact come from the recording).
+OBJECT_SECTIONS = ("object", "finger", "friction")
+
+
+def _parse(data: dict[str, Any], object_only: bool = False) -> Scenario | PushSystem:
     for section in data:
         if section not in _SCHEMA:
             raise ScenarioError(
@@ -135,6 +143,8 @@ def _parse(data: dict[str, Any]) -> Scenario:
             )
     for section, keys in _SCHEMA.items():
         table = data.get(section)
+        if table is None and object_only and section not in OBJECT_SECTIONS:
+            continue
         if table is None:
             raise ScenarioError(f"[{section}]: missing section")
         if not isinstance(table, dict):
@@ -149,7 +159,7 @@ def _parse(data: dict[str, Any]) -> Scenario:
                 raise ScenarioError(f"{section}.{key}: missing required key")
             if key in table:
                 _check_type(table[key], _TYPES[f"{section}.{key}"], f"{section}.{key}")
-    obj, fin, fr, push_t, ini = (data[s] for s in _SCHEMA)
+    obj, fin, fr = (data[s] for s in OBJECT_SECTIONS)
     contact_mu = fr["contact"]
     if isinstance(contact_mu, str):
         contact_mu = math.inf
@@ -161,7 +171,11 @@ def _parse(data: dict[str, Any]) -> Scenario:
         contact_mu=contact_mu,
         gravity=fr.get("gravity", 981.0),
         mass=obj.get("mass", 100.0),
+        support_pressure=fr.get("pressure", 0.0),
     )
+    if object_only:
+        return system
+    push_t, ini = data["push"], data["initial"]
     duration = float(push_t["duration"])
     if not math.isfinite(duration) or duration <= 0:
         raise ScenarioError(f"push.duration: must be finite and > 0, got {duration}")
@@ -180,6 +194,24 @@ def _parse(data: dict[str, Any]) -> Scenario:
         omega=math.radians(ini.get("omega", 0.0)),
     )
     return Scenario(system, push, state0, duration, "", data)
+
+
+def load_object(path) -> PushSystem:
+    """The `PushSystem` of a scenario file whose `[push]` and `[initial]` are optional
+    (checked if present); raises `ScenarioError` (one line)."""
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as e:
+        raise ScenarioError(f"{path}: cannot read scenario file ({e.strerror})") from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
+        raise ScenarioError(f"{path}: not valid TOML ({e})") from None
+    try:
+        return _parse(data, object_only=True)
+    except InputError as e:
+        raise ScenarioError(f"{path}: {e}") from e
 
 
 def load_scenario(path) -> Scenario:

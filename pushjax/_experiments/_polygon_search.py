@@ -109,6 +109,7 @@ def _row_config(vertices, contact: str, options) -> TrialConfig:
         contact_mu=float(s.contact_mu),
         gravity=float(s.gravity),
         mass=float(s.mass),
+        support_pressure=float(s.support_pressure),
     )
     return config.replace(system=system)
 

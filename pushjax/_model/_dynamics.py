@@ -143,7 +143,8 @@ def contact_friction(system: PushSystem, u, omega, v_T, v_n) -> tuple[Array, Arr
 
     **Arguments**
 
-    - `system`: the `pushjax.PushSystem` (polygon, contact edge, μ, g).
+    - `system`: the `pushjax.PushSystem` (polygon, contact edge, μ, g, support
+      pressure β).
     - `u`: contact position on the edge, cm. Unused (friction does not depend on the
       contact position); kept for a uniform signature.
     - `omega`: angular velocity ω, rad/s.
@@ -160,7 +161,7 @@ def contact_friction(system: PushSystem, u, omega, v_T, v_n) -> tuple[Array, Arr
     t_b, n_b = system.edge_tangent, system.edge_normal
     v_body = -v_T * t_b + v_n * n_b
     force, torque = support_friction(
-        system.polygon, v_body, omega, system.support_mu, system.gravity
+        system.polygon, v_body, omega, system.support_mu, system.gravity, system.support_pressure
     )
     return -jnp.dot(force, t_b), jnp.dot(force, n_b), torque
 

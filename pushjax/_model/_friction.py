@@ -31,6 +31,25 @@ Three forms are used, each where it is accurate to float64 round-off:
 returns zero force and zero torque there, with zero derivatives: the object is not
 sliding, so kinetic friction does no work. (Static friction is whatever the contact
 needs; the reduced dynamics never rest on the table while pushed.)
+
+**Support pressure** (`pressure` $= \beta \in [0, 1]$). Real objects rest more on
+their rim or corners than uniform pressure assumes. The pressure is taken as the
+mixture $(1 - \beta)\cdot\text{uniform} + \beta\cdot$(equal point supports at the
+$n$ vertices), so, per unit mass,
+
+$$F = (1 - \beta)\,F_{\text{uniform}} - \beta\,\frac{\mu g}{n}\sum_i \hat v_i,\qquad
+  \tau = (1 - \beta)\,\tau_{\text{uniform}} - \beta\,\frac{\mu g}{n}\sum_i q_i\times\hat v_i,$$
+
+with $q_i$ the vertex relative to the centroid and $v_i = v + \omega J q_i$. The total
+normal load stays $g$ per unit mass for every $\beta$. In pure translation every
+$\hat v_i = \hat v$, so $F = -\mu g\,\hat v$ still, and the vertex torque is
+$-\beta(\mu g/n)(\sum_i q_i)\times\hat v$, zero when the vertex mean is the centroid.
+A vertex at rest ($v_i = 0$: rotation exactly about that vertex) has a set-valued
+direction; it contributes **zero**, the midpoint of its one-sided limits
+$\pm A_i^\top\hat d$ along any line through the point, and zero derivatives (so
+`jax.jacfwd` there is the derivative of all the other terms, which are smooth; the
+one-sided derivatives of that vertex's term do not exist, it jumps). $\beta = 0$
+gives bit for bit the uniform law.
 """
 
 from __future__ import annotations
@@ -141,34 +160,8 @@ def _integrals_quadrature(polygon: Polygon, velocity: Array, omega: Array):
     return jnp.stack([jnp.dot(w, hx), jnp.dot(w, hy)]), jnp.dot(w, qx * hy - qy * hx)
 
 
-def support_friction(
-    polygon: Polygon,
-    velocity: Array,
-    omega: ScalarLike,
-    mu: ScalarLike,
-    gravity: ScalarLike = 981.0,
-) -> tuple[Array, Array]:
-    r"""Support friction force and torque on a sliding polygon, per unit mass.
-
-    **Arguments** (all in the polygon's body frame, see `pushjax.Polygon`):
-
-    - `polygon`: the object.
-    - `velocity`: `(2,)` centroid velocity, cm/s.
-    - `omega`: angular velocity, rad/s (counter-clockwise positive).
-    - `mu`: support friction coefficient μ.
-    - `gravity`: g, cm/s² (981 by default, the paper's units).
-
-    **Returns** `(force, torque)`: `force` `(2,)` in cm/s² and `torque` about the
-    centroid in cm²/s², both per unit mass:
-    $F = -(\mu g/A)\int_B \hat v_q\,dA$, $\tau = -(\mu g/A)\int_B q\times\hat v_q\,dA$
-    (the paper's Γ; docs: Model, "Support friction").
-
-    Exact closed form when the instantaneous centre $c = Jv/\omega$ is within
-    `FAR_FIELD_RATIO` circumradii of the centroid, a high-order fan quadrature of the
-    (then analytic) integrand beyond, which includes the translation limit
-    $\omega = 0$. Zero at rest ($v = 0$, $\omega = 0$), see the module docstring.
-    Pure and single-sample: `jax.vmap` it over velocities.
-    """
+def _uniform_support_friction(polygon: Polygon, velocity: Array, omega: Array, mu, gravity):
+    """The uniform-pressure law (β = 0): closed form near, quadrature far, zero at rest."""
     velocity = jnp.asarray(velocity, dtype=float)
     omega = jnp.asarray(omega, dtype=float)
     radius = polygon.circumradius
@@ -191,3 +184,69 @@ def support_friction(
     force = jnp.where(at_rest, 0.0, scale * lin)
     torque = jnp.where(at_rest, 0.0, scale * ang)
     return force, torque
+
+
+def _vertex_sums(polygon: Polygon, velocity: Array, omega: Array):
+    """`(Σ v̂_i, Σ q_i×v̂_i)` over the vertices; a vertex with `v_i = 0` contributes 0.
+
+    Zero at rest too (every `v_i = 0`), with zero derivatives, as the uniform law.
+    """
+    q = polygon.ccw_vertices
+    qx, qy = q[:, 0], q[:, 1]
+    ax = velocity[0] - omega * qy
+    ay = velocity[1] + omega * qx
+    speed2 = ax * ax + ay * ay
+    moving = speed2 > 0.0
+    # Double-where: rsqrt(0) = inf, and 0 * inf would put NaN into the value and the
+    # derivatives of a vertex at rest (rotation about it, or the whole object at rest).
+    inv = jnp.where(moving, jax.lax.rsqrt(jnp.where(moving, speed2, 1.0)), 0.0)
+    hx, hy = ax * inv, ay * inv
+    return jnp.stack([jnp.sum(hx), jnp.sum(hy)]), jnp.sum(qx * hy - qy * hx)
+
+
+def support_friction(
+    polygon: Polygon,
+    velocity: Array,
+    omega: ScalarLike,
+    mu: ScalarLike,
+    gravity: ScalarLike = 981.0,
+    pressure: ScalarLike = 0.0,
+) -> tuple[Array, Array]:
+    r"""Support friction force and torque on a sliding polygon, per unit mass.
+
+    **Arguments** (all in the polygon's body frame, see `pushjax.Polygon`):
+
+    - `polygon`: the object.
+    - `velocity`: `(2,)` centroid velocity, cm/s.
+    - `omega`: angular velocity, rad/s (counter-clockwise positive).
+    - `mu`: support friction coefficient μ.
+    - `gravity`: g, cm/s² (981 by default, the paper's units).
+    - `pressure`: support pressure β in [0, 1] (default 0, uniform pressure; not
+      checked here, `pushjax.PushSystem` validates it): the fraction of the load
+      carried by equal point supports at the vertices.
+
+    **Returns** `(force, torque)`: `force` `(2,)` in cm/s² and `torque` about the
+    centroid in cm²/s², both per unit mass:
+    $F = -(\mu g/A)\int_B \hat v_q\,dA$, $\tau = -(\mu g/A)\int_B q\times\hat v_q\,dA$
+    (the paper's Γ; docs: Model, "Support friction") for β = 0, and in general
+    $F = (1-\beta)F_{\text{uniform}} - \beta(\mu g/n)\sum_i\hat v_i$,
+    $\tau = (1-\beta)\tau_{\text{uniform}} - \beta(\mu g/n)\sum_i q_i\times\hat v_i$,
+    $v_i = v + \omega J q_i$ at the $n$ vertices (docs: Model, "Support pressure"). A
+    vertex with $v_i = 0$ (rotation about it) contributes zero, see the module docstring.
+
+    Exact closed form when the instantaneous centre $c = Jv/\omega$ is within
+    `FAR_FIELD_RATIO` circumradii of the centroid, a high-order fan quadrature of the
+    (then analytic) integrand beyond, which includes the translation limit
+    $\omega = 0$. Zero at rest ($v = 0$, $\omega = 0$), see the module docstring.
+    Pure and single-sample: `jax.vmap` it over velocities.
+    """
+    velocity = jnp.asarray(velocity, dtype=float)
+    omega = jnp.asarray(omega, dtype=float)
+    pressure = jnp.asarray(pressure, dtype=float)
+    force, torque = _uniform_support_friction(polygon, velocity, omega, mu, gravity)
+    # The mixture, written so that β = 0 returns the uniform law bit for bit (1.0 * x
+    # and x + 0 are exact) while jax.jacfwd in β stays the true derivative there.
+    lin_v, ang_v = _vertex_sums(polygon, velocity, omega)
+    point_scale = -pressure * mu * gravity / polygon.num_edges
+    uniform = 1.0 - pressure
+    return uniform * force + point_scale * lin_v, uniform * torque + point_scale * ang_v

@@ -25,7 +25,12 @@ rotated into the contact frame by the linear maps of `pushjax.contact_friction`)
   chain rule through $c = Jv/\omega$ (see `_closed_jet`);
 - far field: the same fan Gauss rule as `support_friction`, differentiated by hand
   node by node (friction is the gradient of $\int|v_q|\,dA$, see `_far_jet`);
-- at rest: zero, as `support_friction` (zero value and derivatives).
+- at rest: zero, as `support_friction` (zero value and derivatives);
+- the point supports of a support pressure $\beta > 0$ (`PushSystem.support_pressure`):
+  the same per-node formulas as the far field, with the vertices as nodes and unit
+  weights (the vertex term is the gradient of $\sum_i |v_i|$); a vertex with
+  $v_i = 0$ contributes zero, as in `support_friction`. The jet is exact wherever
+  every $v_i \ne 0$ (there the vertex term is smooth).
 
 The branch is a `lax.cond`: one branch runs for a single sample; under `vmap` with a
 batched predicate XLA evaluates both and selects, as `support_friction` does.
@@ -98,20 +103,30 @@ def _closed_jet(polygon: Polygon, velocity: Array, omega: Array):
 
 
 def _far_jet(polygon: Polygon, velocity: Array, omega: Array):
-    r"""Value, Jacobian, Hessian of the far-field quadrature, per-node closed forms.
+    """Value, Jacobian, Hessian of the far-field quadrature (see `_node_jet`)."""
+    nodes, weights = _gauss_fan_rule(polygon.ccw_vertices, _GAUSS_ORDER)
+    return _node_jet(nodes, weights, velocity, omega)
+
+
+def _node_jet(nodes: Array, weights: Array, velocity: Array, omega: Array):
+    r"""Value, Jacobian, Hessian of $\sum_i w_i\,(\hat v_i, q_i\times\hat v_i)$, per node.
 
     Friction is a gradient: $(\int\hat v, \int q\times\hat v) = \nabla_y\Psi$ with
     $\Psi(y) = \int |v_q|\,dA$, $v_q = A_q y$, $A_q = [I \mid Jq]$. Per node, with
     $N = v_q/|v_q|$, $N^\perp = JN$, $g = A_q^\top N$ and $p = A_q^\top N^\perp$, the
     derivatives of $|v_q|$ are $g$, $p p^\top/|v_q|$ (the 2-D projector
     $I - NN^\top = N^\perp N^{\perp\top}$) and
-    $-(p_j p_k g_l + p_j p_l g_k + p_k p_l g_j)/|v_q|^2$.
+    $-(p_j p_k g_l + p_j p_l g_k + p_k p_l g_j)/|v_q|^2$. A node with $v_q = 0$
+    contributes zero (only the vertex nodes can be at rest; `support_friction` does
+    the same).
     """
-    nodes, weights = _gauss_fan_rule(polygon.ccw_vertices, _GAUSS_ORDER)
     qx, qy = nodes[:, 0], nodes[:, 1]
     yx = velocity[0] - omega * qy
     yy = velocity[1] + omega * qx
-    inv = lax.rsqrt(yx * yx + yy * yy)
+    speed2 = yx * yx + yy * yy
+    moving = speed2 > 0.0
+    # Double-where: rsqrt(0) = inf would make 0 * inf = NaN at a node at rest.
+    inv = jnp.where(moving, lax.rsqrt(jnp.where(moving, speed2, 1.0)), 0.0)
     nx, ny = yx * inv, yy * inv
     g = jnp.stack([nx, ny, qx * ny - qy * nx], axis=-1)  # (m, 3)
     p = jnp.stack([-ny, nx, qx * nx + qy * ny], axis=-1)
@@ -122,7 +137,7 @@ def _far_jet(polygon: Polygon, velocity: Array, omega: Array):
     return value, jac, hess
 
 
-def support_friction_jet(polygon: Polygon, velocity, omega, mu, gravity=981.0):
+def support_friction_jet(polygon: Polygon, velocity, omega, mu, gravity=981.0, pressure=0.0):
     r"""`pushjax.support_friction` and its first two derivatives, body frame.
 
     **Arguments** (as `support_friction`, body frame of the polygon):
@@ -132,6 +147,8 @@ def support_friction_jet(polygon: Polygon, velocity, omega, mu, gravity=981.0):
     - `omega`: angular velocity, rad/s (counter-clockwise positive).
     - `mu`: support friction coefficient μ.
     - `gravity`: g, cm/s² (default 981).
+    - `pressure`: support pressure β in [0, 1] (default 0, uniform), as
+      `support_friction`.
 
     **Returns** `(value, jacobian, hessian)` of `y = (v_x, v_y, ω) -> (F_x, F_y, τ)`,
     shapes `(3,)`, `(3, 3)`, `(3, 3, 3)`
@@ -158,7 +175,17 @@ def support_friction_jet(polygon: Polygon, velocity, omega, mu, gravity=981.0):
         lambda: _closed_jet(polygon, v_near, w_near),
     )
     scale = jnp.where(at_rest, 0.0, -mu * gravity / polygon.area)
-    return scale * value, scale * jac, scale * hess
+    # The point supports at the vertices (zero at rest: every v_i = 0 there). Mixed as
+    # in support_friction, so that β = 0 gives the uniform jet bit for bit.
+    pressure = jnp.asarray(pressure, dtype=float)
+    vertices = polygon.ccw_vertices
+    point = _node_jet(vertices, jnp.ones(vertices.shape[0]), velocity, omega)
+    point_scale = -pressure * mu * gravity / polygon.num_edges
+    uniform = 1.0 - pressure
+    return tuple(
+        uniform * (scale * u) + point_scale * p
+        for u, p in zip((value, jac, hess), point, strict=True)
+    )
 
 
 class FrictionJet(NamedTuple):
@@ -215,7 +242,7 @@ def friction_jet(system: PushSystem, v_T, v_n, omega) -> FrictionJet:
     z = jnp.stack([jnp.asarray(v_T, float), jnp.asarray(v_n, float), jnp.asarray(omega, float)])
     y = lin_in @ z
     value, jac, hess = support_friction_jet(
-        system.polygon, y[:2], y[2], system.support_mu, system.gravity
+        system.polygon, y[:2], y[2], system.support_mu, system.gravity, system.support_pressure
     )
     return FrictionJet(
         centre=z,

@@ -54,6 +54,10 @@ class PushSystem(eqx.Module):
       `inf` allows rolling only.
     - `gravity`: g > 0, cm/s² (default 981).
     - `mass`: object mass in grams (default 100); only used to report forces in dyn.
+    - `support_pressure`: β in [0, 1] (default 0, uniform pressure), the fraction of
+      the object's weight carried by equal point supports at its vertices
+      (`pushjax.support_friction`; docs: Model, "Support pressure"). Scenario key
+      `friction.pressure`.
 
     Every argument is validated here, outside `jit`; a bad one raises
     `pushjax.InputError` naming its scenario key (e.g. `friction.support`). The edge
@@ -68,6 +72,7 @@ class PushSystem(eqx.Module):
     contact_mu: Array
     gravity: Array
     mass: Array
+    support_pressure: Array
 
     def __init__(
         self,
@@ -78,6 +83,7 @@ class PushSystem(eqx.Module):
         contact_mu=0.0,
         gravity=981.0,
         mass=100.0,
+        support_pressure=0.0,
     ):
         if not isinstance(polygon, Polygon):
             polygon = Polygon(polygon, where="object.vertices")
@@ -107,6 +113,13 @@ class PushSystem(eqx.Module):
         )
         self.gravity = jnp.asarray(_number(gravity, "friction.gravity", positive=True))
         self.mass = jnp.asarray(_number(mass, "object.mass", positive=True))
+        beta = _number(support_pressure, "friction.pressure")
+        if not 0.0 <= beta <= 1.0:
+            raise InputError(
+                f"friction.pressure: the support pressure β must be in [0, 1] (0 uniform, "
+                f"1 all on the vertices), got {beta}"
+            )
+        self.support_pressure = jnp.asarray(beta)
 
     # Edge quantities of the Model page, gathered so that `edge` may be batched.
     @property

@@ -264,10 +264,16 @@ class SupportFriction:
     singular) when $c$ is within `_FAR` circumradii, and at the centroid otherwise,
     including $\omega = 0$ (that rule is fixed, so it is built once). At rest
     ($v = 0$, $\omega = 0$) the friction is set-valued; this returns zero.
+
+    `pressure` β puts that fraction of the weight on equal point supports at the $n$
+    vertices: the quadrature is scaled by $1 - \beta$ and each vertex $V$ adds
+    $-(\beta\mu g/n)\,\hat v_V$ and its moment $V\times(\cdot)$, summed in a plain loop
+    (a vertex at rest adds nothing).
     """
 
-    def __init__(self, ccw):
+    def __init__(self, ccw, pressure=0.0):
         self.ccw = np.asarray(ccw, dtype=float)
+        self.pressure = float(pressure)
         self.area = 0.5 * _cross(self.ccw, np.roll(self.ccw, -1, axis=0)).sum()
         self.radius = np.sqrt((self.ccw**2).sum(1)).max()
         self.far_nodes, self.far_weights = _fan_about_point(self.ccw, np.zeros(2))
@@ -284,8 +290,16 @@ class SupportFriction:
         vq = v + omega * _perp(pts)
         speed = np.sqrt((vq**2).sum(1))
         vhat = vq / np.where(speed > 0, speed, 1.0)[:, None]
-        scale = -mu * gravity / self.area
-        return scale * (wts @ vhat), float(scale * (wts @ _cross(pts, vhat)))
+        scale = -(1.0 - self.pressure) * mu * gravity / self.area
+        force, torque = scale * (wts @ vhat), float(scale * (wts @ _cross(pts, vhat)))
+        point = -self.pressure * mu * gravity / len(self.ccw)
+        for corner in self.ccw:
+            v_corner = v + omega * _perp(corner)
+            speed = np.hypot(*v_corner)
+            if speed > 0.0:
+                force = force + point * v_corner / speed
+                torque += point * float(_cross(corner, v_corner)) / speed
+        return force, torque
 
 
 # ---------------------------------------------------------------------------------
@@ -390,13 +404,13 @@ class MaximalResult:
 class _Model:
     """Right-hand side of the maximal-coordinate equations in one contact mode."""
 
-    def __init__(self, body, radius, support_mu, contact_mu, gravity, mode, alpha):
+    def __init__(self, body, radius, support_mu, contact_mu, gravity, mode, alpha, pressure=0.0):
         self.body = body
         self.support_mu = float(support_mu)
         self.contact_mu = float(contact_mu)
         self.gravity = float(gravity)
         self.mode = mode
-        self.friction = SupportFriction(body.ccw)
+        self.friction = SupportFriction(body.ccw, pressure)
         self.inv_mass = 1.0 / np.array([1.0, 1.0, body.rho**2])
         self.params = np.concatenate([body.edge_point, body.n_b, [radius], [alpha]])
         self._cache = {}
@@ -481,6 +495,7 @@ def simulate_maximal(
     rtol=1e-12,
     atol=1e-12,
     alpha=10.0,
+    support_pressure=0.0,
 ) -> MaximalResult:
     """Simulate the push in maximal coordinates and sample it at `t_eval`.
 
@@ -490,6 +505,7 @@ def simulate_maximal(
     (`contact_pose`). The initial velocity is `velocity` (world, must satisfy the
     normal constraint) or, by default, the one with zero normal velocity of the
     contact and tangential slip `slip`: `v = v_F - ω J(p_k - p_c) + slip T̂`.
+    `support_pressure` is the β of `SupportFriction` (default 0, uniform).
     """
     body = body_geometry(vertices, edge)
     if contact_mu == 0.0:
@@ -498,7 +514,9 @@ def simulate_maximal(
         mode = "rolling"
     else:
         mode = "sliding"
-    model = _Model(body, finger_radius, support_mu, contact_mu, gravity, mode, alpha)
+    model = _Model(
+        body, finger_radius, support_mu, contact_mu, gravity, mode, alpha, support_pressure
+    )
     pieces = _segments(push_position, push_velocity, accelerations, duration)
 
     p_c, theta = contact_pose(body, finger_radius, pieces[0][2], contact, normal_angle)
