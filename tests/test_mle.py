@@ -228,7 +228,10 @@ def test_bad_input_is_a_clear_error():
     with pytest.raises(pushjax.InputError, match="mle.initial"):
         pushjax.MLEEstimator(system, PUSH, initial="guess")
     with pytest.raises(pushjax.InputError, match="mle.contact"):
-        pushjax.MLEEstimator(pushjax.PushSystem(pushjax.PAPER_HEPTAGON, contact_mu=0.2), PUSH)
+        pushjax.MLEEstimator(system, PUSH, contact="sticky")
+    # Finite contact friction is Coulomb contact (sliding and sticking), not an error.
+    coulomb = pushjax.PushSystem(pushjax.PAPER_HEPTAGON, contact_mu=0.2)
+    assert pushjax.MLEEstimator(coulomb, PUSH).contact == "coulomb"
     with pytest.raises(pushjax.InputError, match="mle.edges"):
         pushjax.MLEEstimator(system, PUSH, edges=(0, 99))
     with pytest.raises(pushjax.InputError, match="mle.edges"):

@@ -36,6 +36,7 @@ from ._mle import mle_edge_bank as mle_edge_bank
 from ._mle import mle_estimate as mle_estimate
 from ._mle import mle_fit as mle_fit
 from ._mle import mle_information as mle_information
+from ._mle import predicted_readings as predicted_readings
 from ._mle import pushable_edges as pushable_edges
 from ._newton import InitialPose as InitialPose
 from ._newton import NewtonDetails as NewtonDetails

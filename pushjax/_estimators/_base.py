@@ -157,8 +157,9 @@ class AbstractEstimator(eqx.Module):
     """Base class of the contact-state estimators (an immutable pytree).
 
     Subclasses have the fields `system` (`pushjax.PushSystem`), `push` (the known
-    finger motion) and `contact` (static: `"frictionless"`, state `(s, u, ω, v_T)`, or
-    `"rolling"`, state `(s, u, ω)`), and implement `estimate`.
+    finger motion) and `contact` (static: `"frictionless"`, state `(s, u, ω, v_T)`,
+    `"rolling"`, state `(s, u, ω)`, or, for the maximum-likelihood estimator only,
+    `"coulomb"`, the 4-state with sliding and sticking), and implement `estimate`.
     """
 
     system: eqx.AbstractVar[PushSystem]
@@ -170,8 +171,8 @@ class AbstractEstimator(eqx.Module):
 
     @property
     def order(self) -> int:
-        """n: the state dimension, 4 for frictionless contact and 3 for rolling."""
-        return 4 if self.contact == "frictionless" else 3
+        """n: the state dimension, 3 for rolling contact and 4 otherwise."""
+        return 3 if self.contact == "rolling" else 4
 
     def for_trial(self, push: Push, lam) -> AbstractEstimator:
         """This estimator for one trial's finger motion and gain λ (1/s).

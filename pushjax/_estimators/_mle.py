@@ -1,7 +1,9 @@
 r"""Maximum-likelihood estimation of the push from every sample so far, with its uncertainty.
 
-**Model.** The contact mode is known (frictionless, state $x = (s, u, \omega, v_T)$, or
-rolling, $x = (s, u, \omega)$; docs/model.md), and so is the finger motion. The
+**Model.** The contact is frictionless (state $x = (s, u, \omega, v_T)$), rolling
+($x = (s, u, \omega)$) or Coulomb (`"coulomb"`: finite contact friction $\mu_c$, the
+4-state with its sliding and sticking modes and the switches between them, as
+`pushjax.simulate` runs them; docs/model.md), and the finger motion is known. The
 unknowns $\theta$ are the initial state in a chosen parametrisation and, optionally,
 model and sensor parameters:
 
@@ -10,9 +12,11 @@ model and sensor parameters:
   Erdmann, IJRR 1999: the initial pose from the first contacts). `"full"`: every
   component of $x_0$ is unknown.
 - `fit` adds any of `"offset"` (the angle sensor's constant offset, degrees),
-  `"support_mu"` (support friction μ), `"force_offset"` (the force sensor's bridge
-  offsets $b$, dyn), `"force_rotation"` (its mounting rotation δ, rad) and
-  `"force_gain"` (its gains $k$).
+  `"support_mu"` (support friction μ), `"contact_mu"` (contact friction μ_c, Coulomb
+  contact only), `"support_pressure"` (the share β of the weight on the vertices,
+  `pushjax.support_friction`), `"force_offset"` (the force sensor's bridge offsets
+  $b$, dyn), `"force_rotation"` (its mounting rotation δ, rad) and `"force_gain"` (its
+  gains $k$).
 
 **Likelihood.** Readings are independent and Gaussian. The contact-angle sensor
 (`pushjax.AngleSensor`) gives $\tilde s_i = s(t_i;\theta) + r\varphi_{\text{off}} +
@@ -23,7 +27,18 @@ The negative log-likelihood is, up to a constant, $\tfrac12\lVert r(\theta)\rVer
 with the whitened residuals $r_i = (\text{model}_i - \text{reading}_i)/\sigma$ of the
 valid samples (invalid ones are 0, whatever their value). The model is one diffrax
 solve from $t = 0$ (Tsit5, PID steps landing on the finger's acceleration jumps),
-evaluated at the samples by its dense output.
+evaluated at the samples by its dense output; for Coulomb contact it is
+`pushjax.simulate` sampled on the data's uniform grid.
+
+**Robust losses.** `loss="huber"` or `"cauchy"` replaces $\tfrac12 r_i^2$ by
+$\rho(r_i)$ (Huber 1964: $r^2/2$ for $|r| \le k$, $k|r| - k^2/2$ beyond; Cauchy:
+$\tfrac{k^2}2\log(1 + r^2/k^2)$), for readings with outliers (a force sensor's
+stick–slip samples near zero). The solver sees the equivalent residuals
+$\tilde r_i = \operatorname{sign}(r_i)\sqrt{2\rho(r_i)}$, so that
+$\tfrac12\lVert\tilde r\rVert^2 = \sum\rho(r_i)$ and the same Gauss–Newton steps
+apply (Triggs et al., "Bundle adjustment: a modern synthesis", 2000, §4.3, without
+the second-order correction); the covariance is then $(\tilde J^\top\tilde J)^{-1}$,
+the curvature of the robust cost, which down-weights the outliers it discounts.
 
 **Solve.** Projected Levenberg–Marquardt (`pushjax._estimators._least_squares`) with
 $J = \partial r/\partial\theta$ from `jax.jacfwd` through the solve
@@ -37,14 +52,19 @@ $\dot\omega_0 = -uF_n/(u^2 + \rho^2)$ takes one value at $u$ and $\rho^2/u$), so
 constant shift of the readings), runs the steps from the grid's two lowest local minima and
 from the previous solution, and keeps the most likely.
 
-**Mode switches and events.** The estimator's model has one contact mode for the
+**Mode switches and events.** Frictionless and rolling contact have one mode for the
 whole horizon, so no event or switch lies inside the solve: the derivative is that of
 a smooth ODE solution (diffrax's forward-mode differentiation of the Runge–Kutta
 steps, with the step-size controller's decisions held fixed, the usual
 discretise-then-differentiate convention). The finger's acceleration jumps are at
-known times, which the steps land on; they do not depend on $\theta$. Samples after
-the plant leaves the model (contact off the edge, separation) must be marked invalid
-by the caller, as `pushjax.plant_record` does.
+known times, which the steps land on; they do not depend on $\theta$. Coulomb contact
+switches between sticking and sliding at events whose times depend on $\theta$:
+`pushjax.simulate` locates them by a root find, which diffrax differentiates
+implicitly, so $J$ includes the motion of the switch times; the mode sequence itself
+is held fixed within one derivative (a switch that appears or vanishes is a kink of
+the cost). Samples after the plant leaves the model (contact off the edge,
+separation) must be marked invalid by the caller, as `pushjax.plant_record` does;
+with Coulomb contact, samples after the simulated push ends hold its final state.
 
 **Uncertainty.** The Laplace approximation of the posterior (flat prior) at the
 estimate is Gaussian with covariance $\Sigma = (J^\top J)^{-1}$ (the Gauss–Newton
@@ -88,14 +108,16 @@ from .._model._dynamics import (
     world_pose,
 )
 from .._model._push import Push, finger_motion, jump_times
-from .._model._system import PushSystem, known_contact
+from .._model._system import OBSERVED_CONTACTS, PushSystem, known_contact
 from .._sensing._force_sensor import (
     ForceSensor,
     finger_force,
     sensor_from_arrays,
     sensor_reading,
 )
+from .._simulation._simulate import simulate
 from .._simulation._solve import solve_fixed_mode
+from .._simulation._trajectory import Outcome
 from .._types import Array
 from ._base import AbstractEstimator, EstimatorRun, EstimatorStatus, full_state, positive_number
 from ._least_squares import projected_levenberg_marquardt
@@ -111,15 +133,23 @@ __all__ = [
     "mle_estimate",
     "mle_fit",
     "mle_information",
+    "predicted_readings",
     "pushable_edges",
 ]
 
 INITIALS = ("rest", "full")
 MEASUREMENTS = ("angle", "force", "both")
+#: The contact models of the estimator: the observers' two, and Coulomb friction.
+CONTACTS = (*OBSERVED_CONTACTS, "coulomb")
+#: The losses of a residual and their default scales k (in σ): 95% efficiency at the
+#: Gaussian (Huber 1964; Holland and Welsch 1977).
+LOSSES = {"gaussian": None, "huber": 1.345, "cauchy": 2.3849}
 #: The optional unknowns (`MLEEstimator.fit`) and their sizes.
 PARAMETERS = {
     "offset": 1,
     "support_mu": 1,
+    "contact_mu": 1,
+    "support_pressure": 1,
     "force_offset": 2,
     "force_rotation": 1,
     "force_gain": 2,
@@ -161,7 +191,11 @@ class MLEEstimator(AbstractEstimator):
     - `system`, `push`: the plant model and the known finger motion.
     - `noise`: the angle sensor's standard deviation σ, degrees (default 0.5, the
       paper's); the readings' σ in cm is $r\sigma$.
-    - `contact`: `"frictionless"` or `"rolling"` (default: from `system.contact_mu`).
+    - `contact`: `"frictionless"`, `"rolling"` or `"coulomb"` (default: from
+      `system.contact_mu`: 0 frictionless, inf rolling, otherwise Coulomb). Coulomb
+      contact runs `pushjax.simulate` (sliding, sticking and their switches) and
+      supports the all-samples fits (`mle_fit`, `mle_edge_bank`), not the on-line
+      updates; its data must be sampled uniformly from t = 0.
     - `initial`: `"rest"` (default; unknowns $s_0, u_0$) or `"full"` (the whole $x_0$).
     - `fit`: extra unknowns, a tuple of names from `PARAMETERS` (default none).
     - `measurement`: `"angle"` (default: the contact readings $\tilde s$), `"force"`
@@ -185,6 +219,15 @@ class MLEEstimator(AbstractEstimator):
       (every pushable edge, `pushable_edges`) or a tuple of edge indices: the on-line
       estimate then runs once per edge (vmapped) and reports, at each sample, the edge
       of highest posterior at the latest update (`mle_edge_bank`), with its estimate.
+    - `offset_prior`: None (default) or `(mean (2,), std (2,))`, dyn: independent
+      readings of the force sensor's offsets alone, e.g. the mean and its standard
+      error of the readings while the finger is still and the contact force is zero.
+      They enter the likelihood as two Gaussian residuals $(b - m)/\sigma_m$ (with
+      `fit` containing `"force_offset"`); without them, an offset along the push is
+      confounded with the support friction that sets the force's size.
+    - `loss`: `"gaussian"` (default), `"huber"` or `"cauchy"` (module docs, "Robust
+      losses"); `loss_scale`: its k, in units of σ (default 1.345 for Huber, 2.3849
+      for Cauchy).
     - `rtol`, `atol`, `max_steps`: the diffrax settings of the model solves (default
       1e-7: the model's error, ~1e-7 cm, is 10⁻⁴ of the readings' σ = 8.7e-3 cm at
       0.5° on a 1 cm finger; 1e-8 costs 1.6 times the steps).
@@ -212,7 +255,10 @@ class MLEEstimator(AbstractEstimator):
     rtol: float = eqx.field(static=True)
     atol: float = eqx.field(static=True)
     max_steps: int = eqx.field(static=True)
+    offset_prior: Array | None
     edges: tuple | None = eqx.field(static=True)
+    loss: str = eqx.field(static=True)
+    loss_scale: float | None = eqx.field(static=True)
 
     def __init__(
         self,
@@ -238,11 +284,14 @@ class MLEEstimator(AbstractEstimator):
         rtol: float = 1e-7,
         atol: float = 1e-7,
         max_steps: int = 4096,
+        loss: str = "gaussian",
+        loss_scale: float | None = None,
+        offset_prior=None,
     ):
         self.system = system
         self.push = push
         self.noise = jnp.asarray(positive_number(noise, "mle.noise"))
-        self.contact = known_contact(system, contact, "mle.contact", "the estimator")
+        self.contact = _contact(system, contact)
         if initial not in INITIALS:
             raise InputError(f"mle.initial: must be one of {INITIALS}, got {initial!r}")
         self.initial = initial
@@ -261,6 +310,10 @@ class MLEEstimator(AbstractEstimator):
             )
         if measurement == "force" and "offset" in fit:
             raise InputError("mle.fit: 'offset' is the angle sensor's; it needs angle readings")
+        if "contact_mu" in fit and self.contact != "coulomb":
+            raise InputError(
+                f"mle.fit: 'contact_mu' needs contact='coulomb' (the contact is {self.contact})"
+            )
         # Canonical order, so that the parameter layout does not depend on the spelling.
         self.fit = tuple(n for n in PARAMETERS if n in fit)
         self.measurement = measurement
@@ -281,6 +334,32 @@ class MLEEstimator(AbstractEstimator):
         self.atol = positive_number(atol, "mle.atol")
         self.max_steps = _count(max_steps, "mle.max_steps", 1)
         self.edges = None if edges is None else _checked_edges(system, edges)
+        if offset_prior is None:
+            self.offset_prior = None
+        else:
+            if "force_offset" not in self.fit:
+                raise InputError("mle.offset_prior: needs 'force_offset' in fit")
+            try:
+                prior = np.asarray(offset_prior, dtype=float)
+            except (TypeError, ValueError):
+                prior = np.full((1,), np.nan)
+            if prior.shape != (2, 2) or not np.isfinite(prior).all() or not (prior[1] > 0).all():
+                raise InputError(
+                    "mle.offset_prior: must be (mean [bx, by], std [sx, sy]) in dyn, finite, "
+                    f"std > 0; got {offset_prior!r}"
+                )
+            self.offset_prior = jnp.asarray(prior)
+        if loss not in LOSSES:
+            raise InputError(f"mle.loss: must be one of {tuple(LOSSES)}, got {loss!r}")
+        self.loss = loss
+        if loss == "gaussian":
+            if loss_scale is not None:
+                raise InputError("mle.loss_scale: the gaussian loss has no scale")
+            self.loss_scale = None
+        else:
+            default = LOSSES[loss]
+            scale = default if loss_scale is None else loss_scale
+            self.loss_scale = positive_number(scale, "mle.loss_scale")
 
     # -- the parameter vector -------------------------------------------------------
 
@@ -335,6 +414,34 @@ class MLEData(NamedTuple):
     raw_valid: Array | None = None
 
 
+def _contact(system: PushSystem, contact: str | None) -> str:
+    """The estimator's contact model (see `MLEEstimator`); raises `InputError`."""
+    if contact is None:
+        try:
+            mu_c = float(system.contact_mu)
+        except jax.errors.ConcretizationTypeError:
+            raise InputError(
+                f"mle.contact: system.contact_mu is traced; pass contact= one of {CONTACTS}"
+            ) from None
+        if 0.0 < mu_c < np.inf:
+            return "coulomb"
+        return known_contact(system, None, "mle.contact", "the estimator")
+    if contact == "coulomb":
+        try:
+            mu_c = float(system.contact_mu)
+        except jax.errors.ConcretizationTypeError:
+            return contact
+        if not np.isfinite(mu_c):
+            raise InputError(
+                "mle.contact: 'coulomb' needs a finite contact friction; system.contact_mu "
+                "is inf (rolling only: use contact='rolling')"
+            )
+        return contact
+    if contact not in CONTACTS:
+        raise InputError(f"mle.contact: must be one of {CONTACTS}, got {contact!r}")
+    return known_contact(system, contact, "mle.contact", "the estimator")
+
+
 def _unpack(est: MLEEstimator, theta: Array) -> dict[str, Array]:
     parts = {"state": theta[: est.state_size]}
     i = est.state_size
@@ -369,30 +476,42 @@ def _state_unknowns(est: MLEEstimator, x0: Array) -> Array:
 def initial_theta(est: MLEEstimator, x0: Array) -> Array:
     """θ from an initial state `(n,)` or `(4,)` and the estimator's nominal parameters."""
     parts = [_state_unknowns(est, x0)]
+    sensor = est.force_sensor
     nominal = {
-        "offset": jnp.zeros(1),
-        "support_mu": jnp.atleast_1d(est.system.support_mu),
-        "force_offset": est.force_sensor.offset,
-        "force_rotation": jnp.atleast_1d(est.force_sensor.rotation),
-        "force_gain": est.force_sensor.gain,
+        "offset": lambda: jnp.zeros(1),
+        "force_offset": lambda: sensor.offset,
+        "force_rotation": lambda: sensor.rotation,
+        "force_gain": lambda: sensor.gain,
     }
-    parts += [jnp.asarray(nominal[name], dtype=float).reshape(-1) for name in est.fit]
+    for name in est.fit:
+        value = getattr(est.system, name) if name in SYSTEM_PARAMETERS else nominal[name]()
+        parts.append(jnp.asarray(value, dtype=float).reshape(-1))
     return jnp.concatenate(parts)
 
 
+#: The fitted unknowns that are fields of the `PushSystem`.
+SYSTEM_PARAMETERS = ("support_mu", "contact_mu", "support_pressure")
+
+
 def _system(est: MLEEstimator, parts) -> PushSystem:
-    if "support_mu" not in parts:
-        return est.system
-    return eqx.tree_at(lambda s: s.support_mu, est.system, parts["support_mu"])
+    """The system with the fitted model parameters of `parts` in place."""
+    system = est.system
+    for name in SYSTEM_PARAMETERS:
+        if name in parts:
+            system = eqx.tree_at(lambda s, n=name: getattr(s, n), system, parts[name])
+    return system
 
 
 def _model(est: MLEEstimator, theta: Array, times: Array, t1):
     """The model's states `(K, 4)` (`(s, u, ω, v_T)`) at `times`, solved on `[0, t1]`.
 
-    Times past `t1` get the state at `t1`. Returns `(states, system, parts, ok)`.
+    Times past `t1` get the state at `t1`. Returns `(states, forces, system, parts,
+    ok)`, `forces` `(K, 2)` the contact force on the object `(f_n, f_t)`, dyn.
     """
     parts = _unpack(est, theta)
     system = _system(est, parts)
+    if est.contact == "coulomb":
+        return _coulomb_model(est, system, parts, times, t1)
     field_fn = frictionless_vector_field if est.contact == "frictionless" else rolling_vector_field
 
     def field(t, y, args):
@@ -415,8 +534,62 @@ def _model(est: MLEEstimator, theta: Array, times: Array, t1):
     ys = jax.vmap(sol.evaluate)(jnp.clip(times, 0.0, t1))
     ok = (sol.result == diffrax.RESULTS.successful) & jnp.all(jnp.isfinite(ys))
     ys = jnp.where(ok, ys, 0.0)
+
+    def force(t, y):
+        _, v_F, a_F = finger_motion(est.push, jnp.minimum(t, t1))
+        f = field_fn(system, y, v_F, a_F)[1]
+        return system.mass * jnp.stack([f.normal, f.tangential])
+
+    forces = jax.vmap(force)(times, ys)
     states = jax.vmap(lambda t, x: full_state(system, est.push, t, x))(times, ys)
-    return states, system, parts, ok
+    return states, forces, system, parts, ok
+
+
+def _coulomb_model(est: MLEEstimator, system: PushSystem, parts, times: Array, t1):
+    """`_model` for Coulomb contact: `pushjax.simulate` on `linspace(0, t1, K)`.
+
+    The data's `times` must be that grid (the caller's promise; `MLEEstimator`). After
+    an early end (an event) the samples hold the final state and force.
+    """
+    traj = simulate(
+        system,
+        est.push,
+        _initial_state(est, parts["state"]),
+        t1,
+        num_samples=times.shape[0],
+        rtol=est.rtol,
+        atol=est.atol,
+        max_steps=est.max_steps,
+        adjoint=diffrax.ForwardMode(),
+    )
+    states = jnp.stack([traj.s, traj.u, traj.omega, traj.v_T], axis=-1)
+    forces = jnp.stack([traj.f_n, traj.f_t], axis=-1)
+    failed = (traj.outcome == Outcome.SOLVER_FAILED) | (traj.outcome == Outcome.INVALID_INITIAL)
+    ok = ~failed & jnp.all(jnp.isfinite(states)) & jnp.all(jnp.isfinite(forces))
+    return jnp.where(ok, states, 0.0), jnp.where(ok, forces, 0.0), system, parts, ok
+
+
+def _robust(est: MLEEstimator, r: Array) -> Array:
+    r"""The residuals $\operatorname{sign}(r)\sqrt{2\rho(r)}$ of the loss (module docs).
+
+    Exact and smooth at r = 0 (double-`where`: the square root only sees values away
+    from 0, where its derivative is finite).
+    """
+    if est.loss == "gaussian":
+        return r
+    k = est.loss_scale
+    a = jnp.abs(r)
+    if est.loss == "huber":
+        outer = a > k
+        a_out = jnp.where(outer, a, 2.0 * k)
+        return jnp.where(outer, jnp.sign(r) * jnp.sqrt(2.0 * k * a_out - k * k), r)
+    # Cauchy: k sqrt(log(1 + x²)), x = r/k; near 0 its series x(1 - x²/4) keeps the
+    # derivative finite.
+    x = r / k
+    small = jnp.abs(x) < 1e-4
+    x_big = jnp.where(small, 1.0, x)
+    big = jnp.sign(x_big) * jnp.sqrt(jnp.log1p(x_big * x_big))
+    return k * jnp.where(small, x * (1.0 - 0.25 * x * x), big)
 
 
 def _residual(est: MLEEstimator, theta: Array, data: MLEData, mask: Array, t1):
@@ -424,37 +597,54 @@ def _residual(est: MLEEstimator, theta: Array, data: MLEData, mask: Array, t1):
 
     Returns `(r, (states (K, 4), ok))`.
     """
-    states, system, parts, ok = _model(est, theta, data.times, t1)
+    states, forces, system, parts, ok = _model(est, theta, data.times, t1)
     r = []
     if est.measurement in ("angle", "both"):
         sigma = system.finger_radius * jnp.deg2rad(est.noise)
         offset = system.finger_radius * jnp.deg2rad(parts.get("offset", 0.0))
         use = mask & data.valid
         s_safe = jnp.where(use, data.s, 0.0)
-        r.append(jnp.where(use, (states[:, 0] + offset - s_safe) / sigma, 0.0))
+        r.append(jnp.where(use, _robust(est, (states[:, 0] + offset - s_safe) / sigma), 0.0))
     if est.measurement in ("force", "both"):
         sensor = sensor_from_arrays(
             parts.get("force_offset", est.force_sensor.offset),
             parts.get("force_rotation", est.force_sensor.rotation),
             parts.get("force_gain", est.force_sensor.gain),
         )
-        predicted = jax.vmap(lambda t, x: _raw_force(est, system, sensor, t, x))(data.times, states)
+        predicted = jax.vmap(
+            lambda x, f: sensor_reading(sensor, finger_force(system, x[0], f[0], f[1]))
+        )(states, forces)
         raw_valid = data.valid if data.raw_valid is None else data.raw_valid
         use = (mask & raw_valid)[:, None]
         raw_safe = jnp.where(use, data.raw, 0.0)
-        r.append(jnp.where(use, (predicted - raw_safe) / est.force_noise, 0.0).reshape(-1))
+        whitened = _robust(est, (predicted - raw_safe) / est.force_noise)
+        r.append(jnp.where(use, whitened, 0.0).reshape(-1))
+    if est.offset_prior is not None:
+        r.append((parts["force_offset"] - est.offset_prior[0]) / est.offset_prior[1])
     return jnp.concatenate(r), (states, ok)
 
 
-def _raw_force(est: MLEEstimator, system: PushSystem, sensor, t, x4: Array) -> Array:
-    """The noise-free raw force reading `(2,)` (dyn) of the model at state `x4`."""
-    _, v_F, a_F = finger_motion(est.push, t)
-    if est.contact == "frictionless":
-        force = frictionless_vector_field(system, x4, v_F, a_F)[1]
-    else:
-        force = rolling_vector_field(system, x4[:3], v_F, a_F)[1]
-    f = finger_force(system, x4[0], system.mass * force.normal, system.mass * force.tangential)
-    return sensor_reading(sensor, f)
+def predicted_readings(est: MLEEstimator, data: MLEData, theta: Array) -> dict[str, Array]:
+    """The noise-free readings of the model at θ, at `data.times`.
+
+    **Arguments:** `est` (the `MLEEstimator`), `data` (its `MLEData`: only the times
+    are used) and `theta` `(P,)` (`MLEEstimator.parameter_names`). **Returns** a dict:
+    `"s"` `(K,)` (cm, with the fitted offset) and, with force readings, `"raw"`
+    `(K, 2)` (dyn).
+    """
+    data = _as_data(data)
+    states, forces, system, parts, _ = _model(est, jnp.asarray(theta), data.times, data.times[-1])
+    out = {"s": states[:, 0] + system.finger_radius * jnp.deg2rad(parts.get("offset", 0.0))}
+    if est.measurement in ("force", "both"):
+        sensor = sensor_from_arrays(
+            parts.get("force_offset", est.force_sensor.offset),
+            parts.get("force_rotation", est.force_sensor.rotation),
+            parts.get("force_gain", est.force_sensor.gain),
+        )
+        out["raw"] = jax.vmap(
+            lambda x, f: sensor_reading(sensor, finger_force(system, x[0], f[0], f[1]))
+        )(states, forces)
+    return out
 
 
 def _project(est: MLEEstimator, theta: Array) -> Array:
@@ -471,8 +661,10 @@ def _project(est: MLEEstimator, theta: Array) -> Array:
     i = est.state_size
     for name in est.fit:
         size = PARAMETERS[name]
-        if name == "support_mu":
+        if name in ("support_mu", "contact_mu"):
             theta = theta.at[i].set(jnp.maximum(theta[i], 0.0))
+        elif name == "support_pressure":
+            theta = theta.at[i].set(jnp.clip(theta[i], 0.0, 1.0))
         elif name == "force_gain":
             theta = theta.at[i : i + size].set(jnp.maximum(theta[i : i + size], MIN_GAIN))
         i += size
@@ -572,15 +764,23 @@ def _restart(est, data, mask, t1, theta, iterations) -> tuple[_Fit, Array]:
 
 
 def _covariance(jacobian: Array) -> tuple[Array, Array]:
-    """Σ = (JᵀJ)⁻¹ by eigendecomposition, and whether JᵀJ is singular.
+    """Σ = (JᵀJ)⁻¹ by eigendecomposition of the unit-diagonal scaling of JᵀJ, and whether
+    JᵀJ is singular.
 
     A singular JᵀJ gives Σ = inf everywhere (no bound on what is not seen).
     """
     H = jacobian.T @ jacobian
-    w, V = jnp.linalg.eigh(H)
-    singular = ~(w[0] > SINGULAR_RATIO * jnp.maximum(w[-1], 0.0)) | ~jnp.all(jnp.isfinite(w))
+    # Scaled to unit diagonal first, so that the test does not depend on the units of
+    # the unknowns (dyn against cm); a zero column (an unknown not seen) is singular.
+    d = jnp.diag(H)
+    seen = jnp.all(d > 0) & jnp.all(jnp.isfinite(H))
+    scale = 1.0 / jnp.sqrt(jnp.where(seen, d, 1.0))
+    w, V = jnp.linalg.eigh(H * scale[:, None] * scale[None, :])
+    singular = (
+        ~seen | ~(w[0] > SINGULAR_RATIO * jnp.maximum(w[-1], 0.0)) | ~jnp.all(jnp.isfinite(w))
+    )
     w_safe = jnp.where(singular, 1.0, w)
-    cov = (V / w_safe) @ V.T
+    cov = scale[:, None] * ((V / w_safe) @ V.T) * scale[None, :]
     return jnp.where(singular, jnp.inf, cov), singular
 
 
@@ -732,6 +932,8 @@ def _num_residuals(est: MLEEstimator, data: MLEData) -> Array:
     if est.measurement in ("force", "both"):
         raw_valid = data.valid if data.raw_valid is None else data.raw_valid
         count = count + 2 * jnp.sum(raw_valid)
+    if est.offset_prior is not None:
+        count = count + 2
     return count
 
 
@@ -817,6 +1019,11 @@ def mle_estimate(est: MLEEstimator, data: MLEData, estimate0: Array) -> Estimato
     update, plus `FAILED` if any update failed), and `MLEDetails`. Pure and
     single-sample: vmap it over trials.
     """
+    if est.contact == "coulomb":
+        raise InputError(
+            "mle.contact: the on-line updates need contact 'frictionless' or 'rolling'; "
+            "fit Coulomb contact with pushjax.mle_fit or pushjax.mle_edge_bank"
+        )
     data = _as_data(data)
     if est.edges is not None:
         return _bank_estimate(est, data)
@@ -879,7 +1086,7 @@ def _online(est: MLEEstimator, data: MLEData, estimate0: Array) -> EstimatorRun:
         update, carry0, xs
     )
     # The prior: the model run from the initial estimate, before the first update.
-    prior_states, _, _, prior_ok = _model(est, theta0, data.times, data.times[idx[0]])
+    prior_states, _, _, _, prior_ok = _model(est, theta0, data.times, data.times[idx[0]])
     which = jnp.searchsorted(jnp.asarray(idx), sample, side="right") - 1
     offset = sample - jnp.asarray(idx)[jnp.maximum(which, 0)]
     from_update = states_u[jnp.maximum(which, 0), jnp.clip(offset, 0, step - 1)]
@@ -953,8 +1160,21 @@ def _bank_estimate(est: MLEEstimator, data: MLEData) -> EstimatorRun:
 
 
 def _checked_edges(system: PushSystem, edges) -> tuple[int, ...]:
-    """The edges of `edges` (`"auto"` or indices), checked against `pushable_edges`."""
-    available = pushable_edges(system)
+    """The edges of `edges` (`"auto"` or indices), checked against `pushable_edges`.
+
+    Under `jit` the polygon is traced and cannot be checked: explicit indices are then
+    taken as given (check them outside, as `MLEEstimator(edges=...)` does), and
+    `"auto"` raises.
+    """
+    try:
+        available = pushable_edges(system)
+    except (jax.errors.TracerArrayConversionError, jax.errors.ConcretizationTypeError):
+        if isinstance(edges, str):
+            raise InputError(
+                "mle.edges: 'auto' needs a concrete polygon; under jit pass the edge "
+                "indices (pushjax.pushable_edges(system), computed outside)"
+            ) from None
+        return tuple(int(e) for e in edges)
     if isinstance(edges, str):
         if edges != "auto":
             raise InputError(f"mle.edges: must be 'auto' or edge indices, got {edges!r}")

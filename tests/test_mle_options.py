@@ -1,0 +1,100 @@
+"""The maximum-likelihood estimator's options for real recordings: Coulomb contact,
+robust losses, a measurement of the force offsets, and unit-free singularity tests.
+Construction-time checks and closed forms only; the fits run in test_estimate.py."""
+
+import math
+
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import pushjax
+from pushjax._estimators._mle import _covariance
+
+SQUARE = [[-4.5, -4.5], [4.5, -4.5], [4.5, 4.5], [-4.5, 4.5]]
+
+
+def _system(contact_mu=0.2):
+    return pushjax.PushSystem(pushjax.Polygon(SQUARE), finger_radius=0.5, contact_mu=contact_mu)
+
+
+PUSH = pushjax.Push([0.0, 5.0])
+
+
+def test_contact_defaults_to_coulomb_for_finite_friction():
+    assert pushjax.MLEEstimator(_system(0.2), PUSH).contact == "coulomb"
+    assert pushjax.MLEEstimator(_system(0.2), PUSH).order == 4
+    assert pushjax.MLEEstimator(_system(0.0), PUSH).contact == "frictionless"
+    assert pushjax.MLEEstimator(_system(math.inf), PUSH).contact == "rolling"
+
+
+@pytest.mark.parametrize(
+    "system, options, expected",
+    [
+        (_system(math.inf), dict(contact="coulomb"), "finite contact friction"),
+        (_system(0.2), dict(contact="sliding"), "mle.contact"),
+        (_system(0.0), dict(fit=("contact_mu",)), "needs contact='coulomb'"),
+        (_system(0.2), dict(loss="l1"), "mle.loss"),
+        (_system(0.2), dict(loss="huber", loss_scale=0.0), "mle.loss_scale"),
+        (_system(0.2), dict(loss_scale=2.0), "gaussian loss has no scale"),
+        (_system(0.2), dict(offset_prior=([0, 0], [1, 1])), "needs 'force_offset'"),
+        (
+            _system(0.2),
+            dict(measurement="force", fit=("force_offset",), offset_prior=([0, 0], [1, 0])),
+            "std > 0",
+        ),
+        (
+            _system(0.2),
+            dict(measurement="force", fit=("force_offset",), offset_prior=[1, 2, 3]),
+            "mle.offset_prior",
+        ),
+    ],
+)
+def test_bad_options_are_named(system, options, expected):
+    with pytest.raises(pushjax.InputError, match=expected):
+        pushjax.MLEEstimator(system, PUSH, **options)
+
+
+def test_online_updates_refuse_coulomb_contact():
+    est = pushjax.MLEEstimator(_system(0.2), PUSH)
+    data = pushjax.MLEData(jnp.linspace(0, 0.1, 11), jnp.zeros(11), jnp.ones(11, bool))
+    with pytest.raises(pushjax.InputError, match="on-line updates"):
+        pushjax.mle_estimate(est, data, jnp.zeros(4))
+
+
+def test_parameter_names_and_nominal_values():
+    system = pushjax.PushSystem(
+        pushjax.Polygon(SQUARE), finger_radius=0.5, support_mu=0.3, contact_mu=0.2,
+        support_pressure=0.25,
+    )  # fmt: skip
+    est = pushjax.MLEEstimator(
+        system, PUSH, fit=("support_pressure", "contact_mu", "support_mu"), measurement="both"
+    )
+    # Canonical order, whatever the spelling.
+    assert est.parameter_names() == ("s0", "u0", "support_mu", "contact_mu", "support_pressure")
+    from pushjax._estimators._mle import _project, initial_theta
+
+    theta = initial_theta(est, jnp.array([0.7, 1.0, 0.0, 0.0]))
+    np.testing.assert_allclose(np.asarray(theta), [0.7, 1.0, 0.3, 0.2, 0.25])
+    # The projection keeps μ, μ_c ≥ 0 and β in [0, 1].
+    projected = np.asarray(_project(est, jnp.array([0.7, 1.0, -0.1, -0.2, 1.5])))
+    np.testing.assert_allclose(projected, [0.7, 1.0, 0.0, 0.0, 1.0])
+
+
+def test_covariance_does_not_depend_on_units():
+    """Σ = (JᵀJ)⁻¹ (numpy.linalg.inv written out) for a Jacobian whose columns differ by
+    10⁹ in scale (dyn against cm): not called singular, and the inverse is right."""
+    rng = np.random.default_rng(0)
+    J = rng.standard_normal((200, 4)) * np.array([40.0, 20.0, 160.0, 2e-4])
+    cov, singular = _covariance(jnp.asarray(J))
+    assert not bool(singular)
+    np.testing.assert_allclose(np.asarray(cov), np.linalg.inv(J.T @ J), rtol=1e-9)
+    # A column the data do not see is singular: inf everywhere.
+    J0 = J.copy()
+    J0[:, 3] = 0.0
+    cov0, singular0 = _covariance(jnp.asarray(J0))
+    assert bool(singular0) and np.all(np.isinf(np.asarray(cov0)))
+    # Two proportional columns too, whatever their scale.
+    J1 = J.copy()
+    J1[:, 3] = 1e-6 * J1[:, 0]
+    assert bool(_covariance(jnp.asarray(J1))[1])
