@@ -570,6 +570,7 @@ def main(argv=None):
         },
         "contacts": {},
     }
+    log(f"devices: {len(jax.devices())} x {jax.devices()[0].device_kind} ({jax.default_backend()})")
     log(f"sizes {sizes}, SciPy on {args.scipy_trials} trials, target |du| {args.target_error}")
     for name in args.contacts.split(","):
         system, push = make_scene(CONTACTS[name])

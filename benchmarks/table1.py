@@ -181,7 +181,10 @@ def main(argv=None):
         "cpu_count": os.cpu_count(),
         "load_average_start": os.getloadavg(),
     }
-    print(f"devices: {report['devices']}, load average {report['load_average_start']}")
+    print(
+        f"devices: {len(jax.devices())} x {jax.devices()[0].device_kind} {report['devices']}, "
+        f"load average {report['load_average_start']}"
+    )
 
     # 1. Table 1: compile, then the 180 trials again after compilation.
     batches = _table1_batches(30, 0)

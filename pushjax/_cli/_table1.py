@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import json
 import math
@@ -159,7 +160,12 @@ def run_table1(args) -> dict:
         raise CLIError(f"--noise: must be a number of degrees >= 0, got {args.noise}")
     if args.block is not None and args.block < 1:
         raise CLIError(f"--block: must be >= 1, got {args.block}")
+    _check_distributed(args)
     _configure_devices(args.devices)
+    if args.distributed:
+        from .._experiments import initialize_distributed
+
+        initialize_distributed(args.coordinator, args.num_processes, args.process_id)
     import jax
 
     from .._experiments import table1
@@ -192,43 +198,83 @@ def run_table1(args) -> dict:
         "inverses": list(inverses),
         "devices": [str(d) for d in jax.devices()],
     }
+    if args.distributed:
+        settings["processes"] = jax.process_count()
+    main_process = jax.process_index() == 0
     start = time.perf_counter()
     last = [0.0]
 
     def progress(label, done, total):
         now = time.perf_counter() - start
-        if done == total or now - last[0] > 2.0:
+        if main_process and (done == total or now - last[0] > 2.0):
             last[0] = now
             print(f"[table1] {label}: {done}/{total} trials ({now:.0f} s)", file=sys.stderr)
 
-    print(
-        f"[table1] {args.trials} trials per row on {len(jax.devices())} device(s); tracing and "
-        "compiling (about a minute per contact type and estimator on a laptop CPU, less when "
-        "the compile cache has them) ...",
-        file=sys.stderr,
-    )
-    records, _ = table1(
-        args.trials,
-        args.seed,
-        contacts=contacts,
-        estimators=estimators,
-        inverses=inverses,
-        progress=progress,
-        block=args.block,
-        tolerance=args.tolerance,
-        rtol=args.rtol,
-        atol=args.atol,
-        sensor=sensor,
-        cone_mu=args.cone_mu,
-        base=base,
-        edge=args.edge,
-    )
+    if main_process:
+        print(
+            f"[table1] {args.trials} trials per row on {len(jax.devices())} device(s)"
+            + (f" of {jax.process_count()} processes" if args.distributed else "")
+            + "; tracing and compiling (about a minute per contact type and estimator on a "
+            "laptop CPU, less when the compile cache has them) ...",
+            file=sys.stderr,
+        )
+    with _stdout_to_stderr(args.distributed):
+        records, _ = table1(
+            args.trials,
+            args.seed,
+            contacts=contacts,
+            estimators=estimators,
+            inverses=inverses,
+            progress=progress,
+            block=args.block,
+            tolerance=args.tolerance,
+            rtol=args.rtol,
+            atol=args.atol,
+            sensor=sensor,
+            cone_mu=args.cone_mu,
+            base=base,
+            edge=args.edge,
+        )
     wall = time.perf_counter() - start
     return {"rows": records, "settings": settings, "choices": CHOICES, "wall_s": wall}
 
 
+def _check_distributed(args) -> None:
+    """The `--distributed` flags, checked before JAX starts anything."""
+    from .._experiments._distributed import check_distributed
+
+    if not args.distributed:
+        for flag in ("coordinator", "num_processes", "process_id"):
+            if getattr(args, flag) is not None:
+                raise CLIError(f"--{flag.replace('_', '-')}: needs --distributed")
+    check_distributed(args.coordinator, args.num_processes, args.process_id, cli=True)
+
+
+@contextlib.contextmanager
+def _stdout_to_stderr(active: bool):
+    """Send what native code writes on stdout to stderr while `active` (Gloo prints
+    a line on stdout when its processes connect), so stdout holds only the table or
+    the JSON."""
+    if not active:
+        yield
+        return
+    sys.stdout.flush()
+    saved = os.dup(1)
+    try:
+        os.dup2(2, 1)
+        yield
+    finally:
+        sys.stdout.flush()
+        os.dup2(saved, 1)
+        os.close(saved)
+
+
 def _run(args) -> int:
     doc = run_table1(args)
+    import jax
+
+    if jax.process_index() != 0:  # --distributed: process 0 prints and writes
+        return 0
     text = format_table(doc["rows"], doc["settings"])
     if args.json:
         print(json.dumps(doc, indent=2))
@@ -257,8 +303,9 @@ def register(subparsers) -> None:
         help="reproduce the paper's Table 1 (GHO observers on 180 random pushes)",
         description="Run the paper's six Table 1 rows (frictionless and rolling contact, "
         "a_F = 0 or 10 cm/s², λ = 5 or 10), N random trials each, as one vmapped run per "
-        "contact type sharded over all local devices, and print our successes and mean "
-        "convergence times beside the paper's, with every other outcome counted.",
+        "contact type sharded over all local devices (or over several processes and "
+        "machines with --distributed), and print our successes and mean convergence times "
+        "beside the paper's, with every other outcome counted.",
     )
     p.add_argument("--trials", type=int, default=30, help="trials per row (default 30)")
     p.add_argument(
@@ -319,6 +366,34 @@ def register(subparsers) -> None:
     p.add_argument("--cone-mu", type=float, default=1.0, help="nominal mu_c for the cone check")
     p.add_argument("--block", type=int, default=None, help="trials vmapped together per device")
     p.add_argument("--devices", type=int, default=None, help="CPU devices (default: cores)")
+    p.add_argument(
+        "--distributed",
+        action="store_true",
+        help="one of several processes (e.g. one per node of a SLURM job) that split the "
+        "trials: jax.distributed from --coordinator, --num-processes and --process-id, or "
+        "from the cluster (SLURM, Open MPI; JAX_COORDINATOR_ADDRESS); process 0 prints and "
+        "writes, the others exit 0 quietly; see docs/scaling.md",
+    )
+    p.add_argument(
+        "--coordinator",
+        metavar="HOST:PORT",
+        default=None,
+        help="with --distributed: process 0's address and a free port, the same for all",
+    )
+    p.add_argument(
+        "--num-processes",
+        type=int,
+        metavar="N",
+        default=None,
+        help="with --distributed: the number of processes",
+    )
+    p.add_argument(
+        "--process-id",
+        type=int,
+        metavar="I",
+        default=None,
+        help="with --distributed: this process's id, 0 .. N-1",
+    )
     p.add_argument("--out", metavar="DIR", help="write table1.csv, table1.json, table1.png")
     p.add_argument("--json", action="store_true", help="print the JSON document on stdout")
     p.set_defaults(run=_run)

@@ -1,20 +1,27 @@
 """Batched execution of trials: vmapped blocks, one block per device at a time, sharded.
 
 `run_trials` runs any estimator's trials (`pushjax.estimator_trial`): vmapped over
-blocks of trials, one block on each local device at a time (`jax.shard_map` on a 1-D
-mesh; one device works too), the blocks in sequence from Python. Each step is a call
-of the same jitted function, so the batch compiles once; progress is reported between
-the calls, so the compiled program has no host callback and JAX's persistent
-compilation cache can store it.
+blocks of trials, one block on each device at a time (`jax.shard_map` on a 1-D mesh
+of `jax.devices()`; one device works too), the blocks in sequence from Python. Each
+step is a call of the same jitted function, so the batch compiles once; progress is
+reported between the calls, so the compiled program has no host callback and JAX's
+persistent compilation cache can store it.
+
+With several processes (`pushjax.initialize_distributed`) the mesh spans the devices
+of all of them: every process builds the same trials, feeds only its own devices'
+shares, and gathers every device's results (`process_allgather`), so each process
+returns the whole batch.
 """
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Callable
 
 import equinox as eqx
 import jax
 import numpy as np
+from jax.experimental import multihost_utils
 from jax.sharding import Mesh, NamedSharding
 from jax.sharding import PartitionSpec as P
 
@@ -26,6 +33,43 @@ __all__ = ["run_trials"]
 
 def _mesh() -> Mesh:
     return Mesh(np.array(jax.devices()), ("trials",))
+
+
+def _to_devices(a: np.ndarray, sharding: NamedSharding) -> jax.Array:
+    """The host array `a` (the same in every process) as one array sharded over the
+    mesh: each process copies only its own devices' shares."""
+    return jax.make_array_from_callback(a.shape, sharding, lambda index: a[index])
+
+
+#: Names the barriers of `_meet`: every process calls `run_trials` in the same order,
+#: so their counts agree.
+_BARRIERS = itertools.count()
+
+
+def _meet(results) -> None:
+    """With several processes, wait until each has its share of `results`.
+
+    Gloo, JAX's CPU collectives, gives the processes 30 s to meet at their first
+    collective (`_to_host`'s gather): one that traces, compiles or runs its share
+    longer than another by more fails it. So they meet first at a barrier of JAX's
+    coordination service, which waits as long as it takes; a process that dies stops
+    the others through the service's heartbeats (100 s).
+    """
+    if jax.process_count() == 1:
+        return
+    jax.block_until_ready(results)
+    # JAX 0.10 has no public barrier with a timeout; its distributed client has.
+    from jax._src.distributed import global_state
+
+    global_state.client.wait_at_barrier(f"pushjax_run_trials_{next(_BARRIERS)}", 86_400_000)
+
+
+def _to_host(a: jax.Array) -> np.ndarray:
+    """The whole of a sharded result, in every process: with several processes, their
+    shares are gathered (a collective, which every process calls in the same order)."""
+    if not isinstance(a, jax.Array) or a.is_fully_addressable:
+        return np.asarray(a)
+    return np.asarray(multihost_utils.process_allgather(a, tiled=True))
 
 
 @eqx.filter_jit
@@ -52,14 +96,19 @@ def run_trials(
     `TrialResult` (NumPy).
 
     The batch is padded to a multiple of `devices × block` (padding repeats the first
-    trial and is dropped) and split evenly over `jax.devices()` (a 1-D mesh): device
-    `d` takes the `d`-th contiguous share. Each device runs its share `block` trials at
-    a time (vmapped), block after block; block `j` of every device runs in the `j`-th
-    call of one jitted, sharded function (compiled once per config and shape). Results
-    do not depend on the device count or `block`. `block` defaults to the whole local
-    batch on accelerators and to 8 on CPU, where a vmapped batch runs until its slowest
-    trial finishes. `progress(done, total)` is called after each step (one block per
-    device), from the calling thread.
+    trial and is dropped) and split evenly over `jax.devices()` (a 1-D mesh; with
+    several processes, the devices of all of them, and every process must call
+    `run_trials` with the same arguments): device `d` takes the `d`-th contiguous
+    share. Each device runs its share `block` trials at a time (vmapped), block after
+    block; block `j` of every device runs in the `j`-th call of one jitted, sharded
+    function (compiled once per config and shape). Each trial's result is its own: the
+    device count and `block` change only the compiled program, and with it the last
+    bits of times and errors (about 1e-13 relative in our runs); the process count,
+    for the same devices, changes nothing. `block` defaults to the whole share of
+    each device on accelerators and to 8 on CPU, where a vmapped batch runs until its
+    slowest trial finishes.
+    `progress(done, total)` is called after each step (one block per device), from
+    the calling thread.
     """
     leaves = jax.tree.leaves(trials)
     total = int(leaves[0].shape[0])
@@ -85,10 +134,12 @@ def run_trials(
     sharding = NamedSharding(mesh, P("trials"))
     parts = []
     for j in range(steps):
-        step = jax.device_put(jax.tree.map(lambda a, j=j: a[j], host), sharding)
-        # Waiting for each step before the next (np.asarray) costs the devices only the
+        step = jax.tree.map(lambda a, j=j: _to_devices(a[j], sharding), host)
+        # Waiting for each step before the next (_to_host) costs the devices only the
         # host's copy of one step's results, and reports progress as the steps finish.
-        parts.append(jax.tree.map(np.asarray, _run_step(estimator_trial, config, step, mesh)))
+        results = _run_step(estimator_trial, config, step, mesh)
+        _meet(results)
+        parts.append(jax.tree.map(_to_host, results))
         if progress is not None:
             progress(min((j + 1) * block * ndev, total), total)
 
