@@ -95,6 +95,8 @@ nav:
   - Observability: observability.md
   - Observers and estimators: observers.md
   - Calibration: calibration.md
+  - Recordings: recordings.md
+  - Scaling: scaling.md
   - CLI reference: cli.md
   - API reference: api/index.md
   - Examples: examples/index.md

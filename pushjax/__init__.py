@@ -116,29 +116,41 @@ from ._estimators import newton_step as newton_step
 from ._estimators import observer_map as observer_map
 from ._estimators import observer_map_jacobian as observer_map_jacobian
 from ._estimators import perceived_pose as perceived_pose
+from ._estimators import predicted_readings as predicted_readings
 from ._estimators import pushable_edges as pushable_edges
 from ._estimators import shift_matrix as shift_matrix
 from ._estimators import window_residual as window_residual
+from ._experiments import ESTIMATE_PARAMETERS as ESTIMATE_PARAMETERS
 from ._experiments import PAPER_TABLE1 as PAPER_TABLE1
 from ._experiments import TABLE1_ESTIMATORS as TABLE1_ESTIMATORS
 from ._experiments import PlantOutcome as PlantOutcome
 from ._experiments import PlantRecord as PlantRecord
 from ._experiments import PolygonSearchResult as PolygonSearchResult
+from ._experiments import PushEstimate as PushEstimate
+from ._experiments import PushRecording as PushRecording
+from ._experiments import RecordingProblem as RecordingProblem
 from ._experiments import Table1Row as Table1Row
 from ._experiments import Trial as Trial
 from ._experiments import TrialConfig as TrialConfig
 from ._experiments import TrialOutcome as TrialOutcome
 from ._experiments import TrialResult as TrialResult
+from ._experiments import csv_push_recording as csv_push_recording
+from ._experiments import estimate_recording as estimate_recording
 from ._experiments import estimator_trial as estimator_trial
 from ._experiments import figure1_trial as figure1_trial
+from ._experiments import fit_recording as fit_recording
 from ._experiments import gho_trial as gho_trial
+from ._experiments import initialize_distributed as initialize_distributed
 from ._experiments import make_trials as make_trials
+from ._experiments import mitpush_recording as mitpush_recording
 from ._experiments import newton_trial as newton_trial
 from ._experiments import newton_trial_details as newton_trial_details
 from ._experiments import plant_record as plant_record
+from ._experiments import prepare_recording as prepare_recording
 from ._experiments import random_heptagon as random_heptagon
 from ._experiments import row_summary as row_summary
 from ._experiments import run_trials as run_trials
+from ._experiments import score_estimate as score_estimate
 from ._experiments import search_table1_polygon as search_table1_polygon
 from ._experiments import table1 as table1
 from ._experiments import table1_config as table1_config
@@ -146,6 +158,7 @@ from ._experiments import table1_plant_counts as table1_plant_counts
 from ._experiments import table1_system as table1_system
 from ._experiments import table1_trials as table1_trials
 from ._experiments import trial_result as trial_result
+from ._experiments import true_contact as true_contact
 from ._model import FrictionJet as FrictionJet
 from ._model import friction_jet as friction_jet
 from ._model import support_friction_jet as support_friction_jet
@@ -171,6 +184,7 @@ from ._calibration import levenberg_marquardt as levenberg_marquardt
 from ._calibration import synthetic_recording as synthetic_recording
 from ._errors import InputError as InputError
 from ._plotting import plot_calibration_residuals as plot_calibration_residuals
+from ._plotting import plot_estimate as plot_estimate
 from ._sensing import RECORDING_COLUMNS as RECORDING_COLUMNS
 from ._sensing import ForceSensor as ForceSensor
 from ._sensing import Recording as Recording
@@ -186,3 +200,20 @@ from ._sensing import sensor_from_arrays as sensor_from_arrays
 from ._sensing import sensor_reading as sensor_reading
 from ._sensing import write_recording as write_recording
 from ._version import __version__ as __version__
+
+# isort: split
+
+# The MIT Push dataset's format, and a smoothing fit of a push to noisy positions.
+from ._experiments import MITPushTruth as MITPushTruth
+from ._experiments import synthetic_mitpush as synthetic_mitpush
+from ._sensing import MITPUSH_KEYS as MITPUSH_KEYS
+from ._sensing import MITPUSH_PROBE_RADIUS as MITPUSH_PROBE_RADIUS
+from ._sensing import AlignedPush as AlignedPush
+from ._sensing import MITPush as MITPush
+from ._sensing import PushFit as PushFit
+from ._sensing import align_mitpush as align_mitpush
+from ._sensing import check_mitpush as check_mitpush
+from ._sensing import fit_push as fit_push
+from ._sensing import parse_mitpush_name as parse_mitpush_name
+from ._sensing import read_mitpush as read_mitpush
+from ._sensing import write_mitpush as write_mitpush

@@ -35,6 +35,7 @@ COMMANDS = [
     "pushjax._cli._observability",
     "pushjax._cli._record",
     "pushjax._cli._calibrate",
+    "pushjax._cli._estimate",
     "pushjax._cli._table1",
     "pushjax._cli._figure1",
 ]

@@ -1,7 +1,10 @@
 """Experiments (layer 7): trials, scoring, batched execution, Table 1 and Figure 1."""
 
 from ._batch import run_trials as run_trials
+from ._distributed import initialize_distributed as initialize_distributed
 from ._figure1 import figure1_trial as figure1_trial
+from ._mitpush_synthetic import MITPushTruth as MITPushTruth
+from ._mitpush_synthetic import synthetic_mitpush as synthetic_mitpush
 from ._newton_trial import newton_trial as newton_trial
 from ._newton_trial import newton_trial_details as newton_trial_details
 from ._plant import plant_record as plant_record
@@ -9,6 +12,17 @@ from ._polygon_search import PolygonSearchResult as PolygonSearchResult
 from ._polygon_search import random_heptagon as random_heptagon
 from ._polygon_search import search_table1_polygon as search_table1_polygon
 from ._polygon_search import table1_plant_counts as table1_plant_counts
+from ._recorded_push import ESTIMATE_PARAMETERS as ESTIMATE_PARAMETERS
+from ._recorded_push import PushEstimate as PushEstimate
+from ._recorded_push import PushRecording as PushRecording
+from ._recorded_push import RecordingProblem as RecordingProblem
+from ._recorded_push import csv_push_recording as csv_push_recording
+from ._recorded_push import estimate_recording as estimate_recording
+from ._recorded_push import fit_recording as fit_recording
+from ._recorded_push import mitpush_recording as mitpush_recording
+from ._recorded_push import prepare_recording as prepare_recording
+from ._recorded_push import score_estimate as score_estimate
+from ._recorded_push import true_contact as true_contact
 from ._scoring import row_summary as row_summary
 from ._scoring import trial_result as trial_result
 from ._table1 import PAPER_TABLE1 as PAPER_TABLE1

@@ -5,6 +5,7 @@ or on a new pyplot figure, and returns the Figure; none selects a backend or sav
 """
 
 from ._calibration import plot_calibration_residuals as plot_calibration_residuals
+from ._estimate import plot_estimate as plot_estimate
 from ._figures import plot_figure1 as plot_figure1
 from ._figures import plot_figure4 as plot_figure4
 from ._figures import plot_table1 as plot_table1

@@ -11,6 +11,17 @@ from ._force_sensor import finger_force as finger_force
 from ._force_sensor import sensor_force as sensor_force
 from ._force_sensor import sensor_from_arrays as sensor_from_arrays
 from ._force_sensor import sensor_reading as sensor_reading
+from ._mitpush import MITPUSH_KEYS as MITPUSH_KEYS
+from ._mitpush import MITPUSH_PROBE_RADIUS as MITPUSH_PROBE_RADIUS
+from ._mitpush import AlignedPush as AlignedPush
+from ._mitpush import MITPush as MITPush
+from ._mitpush import align_mitpush as align_mitpush
+from ._mitpush import check_mitpush as check_mitpush
+from ._mitpush import parse_mitpush_name as parse_mitpush_name
+from ._mitpush import read_mitpush as read_mitpush
+from ._mitpush import write_mitpush as write_mitpush
+from ._push_fit import PushFit as PushFit
+from ._push_fit import fit_push as fit_push
 from ._recording import RECORDING_COLUMNS as RECORDING_COLUMNS
 from ._recording import Recording as Recording
 from ._recording import RecordingError as RecordingError

@@ -1,0 +1,725 @@
+r"""Pose and motion from a recorded push: the maximum-likelihood fit of a recording.
+
+A recording gives the finger path and the force readings of one push of a known
+object (`PushRecording`; pushjax's CSV or an MIT Push file, converted by the CLI).
+`estimate_recording` answers where the object is and how it moves:
+
+1. **The push.** The finger path is a `pushjax.Push`: exactly
+   (`pushjax.push_from_positions`) when the positions are exact, otherwise by the
+   least-squares smoothing fit `pushjax.fit_push` (noisy tip positions).
+2. **The window.** A real push starts from rest, ramps up, pushes at constant speed
+   and stops. The model starts at the first sample where the fitted finger speed
+   reaches `start_fraction` (10%) of its peak, with the object moving with the
+   finger (`initial="rest"` relative to it: ω = 0, no slip), and ends at the last
+   sample at `end_fraction` (90%) of the peak, where the finger begins to stop (past
+   it the object slides on alone, which the contact model does not describe). The
+   samples in between are `samples_used`.
+3. **The guesses.** Force readings while the finger is still (before the ramp,
+   speed below 1% of the peak) read the bias alone: their mean is the bias guess and
+   their standard deviation the noise guess, and with `"bias"` fitted they enter the
+   likelihood as a measurement of the bias (`MLEEstimator.offset_prior`: mean and
+   standard error), which separates a bias along the push from the support friction.
+   Without 10 of them the bias guess is the sensor's offset and the noise 5000 dyn.
+   The contact angle on the finger starts at the circular median of the direction of
+   $-\hat f$ over the window's first 20 readings above `force_threshold`
+   (`pushjax.contact_angle`: the force on the finger points from the contact to its
+   centre, up to the friction angle).
+4. **The fit.** `pushjax.MLEEstimator` on the raw force readings
+   (`measurement="force"`), Coulomb contact when the scenario's μ_c is finite and
+   nonzero (sliding and sticking with their switches), a robust loss (default Huber),
+   the unknowns $s_0$, $u_0$ and `fit` (e.g. μ, μ_c, the pressure share, the bias),
+   on the known edge (`mle_fit`) or every pushable edge (`mle_edge_bank`, with their
+   posterior probabilities). The force noise is then re-estimated from the residuals
+   (1.4826 × their median absolute deviation) and the fit repeated once with it, so
+   that the standard errors use the noise of the data.
+5. **The answer.** The world pose (centroid and rotation of the scenario's vertices),
+   the contact state and the centroid velocity along the window, with standard
+   errors (delta method on the Laplace covariance).
+
+**Scoring** (`score_estimate`). Where the recording has the object's true pose, the
+errors are taken at the samples of the window where it is valid: the final position
+and yaw error (at the last such sample), the RMS pose error over time and the error of
+$u_0$ (the true $u_0$ from the true pose at the first such sample: the distance along
+the contact edge from its foot to the finger). The baseline "the object does not move"
+keeps the first true pose of the window and guesses $u_0$ at the middle of the edge.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .._errors import InputError
+from .._estimators._mle import (
+    MLEData,
+    MLEEstimator,
+    MLEStatus,
+    mle_edge_bank,
+    mle_fit,
+    predicted_readings,
+)
+from .._model._dynamics import contact_frame
+from .._model._push import Push, finger_motion
+from .._model._system import PushSystem
+from .._sensing._finger_path import pad_push, push_from_positions
+from .._sensing._force_sensor import ForceSensor, sensor_force
+from .._sensing._mitpush import MITPush, align_mitpush
+from .._sensing._push_fit import fit_push
+from .._sensing._recording import Recording, RecordingError
+
+__all__ = [
+    "ESTIMATE_PARAMETERS",
+    "PushEstimate",
+    "PushRecording",
+    "RecordingProblem",
+    "csv_push_recording",
+    "estimate_recording",
+    "fit_recording",
+    "mitpush_recording",
+    "prepare_recording",
+    "score_estimate",
+    "true_contact",
+]
+
+#: The names of `estimate_recording(fit=...)` and the estimator's unknowns they stand
+#: for (`u0` and `s0` are always estimated; naming them changes nothing).
+ESTIMATE_PARAMETERS = {
+    "u0": (),
+    "s0": (),
+    "mu": ("support_mu",),
+    "mu_c": ("contact_mu",),
+    "pressure": ("support_pressure",),
+    "bias": ("force_offset",),
+    "rotation": ("force_rotation",),
+    "gain": ("force_gain",),
+}
+#: Report names of the estimator's fitted parameters.
+_REPORT_NAMES = {
+    "support_mu": "mu",
+    "contact_mu": "mu_c",
+    "support_pressure": "pressure",
+    "force_offset_0": "bias_x",
+    "force_offset_1": "bias_y",
+    "force_rotation": "rotation",
+    "force_gain_0": "gain_x",
+    "force_gain_1": "gain_y",
+}
+#: Fewest samples in the model's window.
+MIN_WINDOW = 20
+#: The noise guess (dyn) when the recording has no still samples before the push.
+DEFAULT_FORCE_NOISE = 5000.0
+
+
+@dataclass(frozen=True)
+class PushRecording:
+    """A recorded push as `estimate_recording` reads it (NumPy float64; cm, s, dyn, rad).
+
+    - `t`: `(N,)` uniform sample times from 0, s; `t0`: the recording clock's time at
+      `t = 0` (Unix s for MIT Push files, 0 for pushjax CSV).
+    - `finger`: `(N, 2)` finger-centre positions, cm.
+    - `raw`: `(N, 2)` raw force readings, dyn; `raw_valid`: `(N,)` which are readings.
+    - `sensor`: the known part of the force sensor (`raw = diag(k) R(δ)ᵀ f + b`); the
+      default is the identity (the readings are the world-frame force on the finger,
+      as in MIT Push files).
+    - `truth`, `truth_valid`: `(N, 3)` the object's true centroid pose (cm, cm, rad)
+      and where it is known (motion capture has dropouts), or None.
+    - `source`: a name for messages.
+    """
+
+    t: np.ndarray
+    finger: np.ndarray
+    raw: np.ndarray
+    raw_valid: np.ndarray
+    t0: float = 0.0
+    sensor: ForceSensor = field(default_factory=ForceSensor)
+    truth: np.ndarray | None = None
+    truth_valid: np.ndarray | None = None
+    source: str = "<recording>"
+
+
+@dataclass(frozen=True)
+class PushEstimate:
+    """The answer of `estimate_recording` for one recording (NumPy; cm, s, rad, dyn).
+
+    - `edge`, `edge_probabilities` (`{edge: p}`, or None for a known edge).
+    - `params`: `{name: (value, stderr)}` of every unknown (`s0`, `u0` in cm, `mu`,
+      `mu_c`, `pressure`, `bias_x`, `bias_y` in dyn, ...).
+    - `t`: `(K,)` the window's times on the recording's clock (`t0` added); `states`
+      `(K, 4)` `(s, u, ω, v_T)`; `pose`, `pose_std` `(K, 3)` centroid x, y and θ;
+      `u_std` `(K,)`; `velocity` `(K, 2)` the centroid's world velocity, cm/s.
+    - `force`, `predicted_force`: `(K, 2)` measured and fitted world force on the
+      finger (bias removed), dyn; `force_valid` `(K,)`.
+    - `loss`: the minimised cost (the robust χ² of the whitened residuals);
+      `samples_used`; `force_noise` (dyn); `status`: labels (`"ok"` or
+      `MLEStatus` flags); `window`: the first and last sample index used.
+    - `source`: the recording's name; `system`: the object with the fitted parameters
+      (μ, μ_c, β) and the chosen edge; `push`: the finger motion of the window (t = 0
+      at its start).
+    """
+
+    source: str
+    edge: int
+    edge_probabilities: dict | None
+    params: dict
+    t: np.ndarray
+    states: np.ndarray
+    pose: np.ndarray
+    pose_std: np.ndarray
+    u_std: np.ndarray
+    velocity: np.ndarray
+    force: np.ndarray
+    predicted_force: np.ndarray
+    force_valid: np.ndarray
+    loss: float
+    samples_used: int
+    force_noise: float
+    status: tuple
+    window: tuple
+    system: PushSystem = field(repr=False)
+    push: Push = field(repr=False)
+
+    @property
+    def u0(self) -> tuple[float, float]:
+        return self.params["u0"]
+
+    @property
+    def final_pose(self) -> np.ndarray:
+        return self.pose[-1]
+
+
+def csv_push_recording(recording: Recording, sensor: ForceSensor | None = None) -> PushRecording:
+    """A pushjax CSV recording (`pushjax.read_recording`) as a `PushRecording`.
+
+    `sensor` is the force sensor's known calibration (e.g. from `pushjax calibrate`;
+    default the identity). The CSV has no true pose, so there is no score.
+    """
+    return PushRecording(
+        t=recording.t,
+        finger=recording.finger,
+        raw=recording.raw,
+        raw_valid=np.ones(recording.num_samples, bool),
+        sensor=ForceSensor() if sensor is None else sensor,
+        source=recording.source,
+    )
+
+
+def mitpush_recording(push: MITPush, system: PushSystem, **align) -> PushRecording:
+    r"""An MIT Push file (`pushjax.read_mitpush`) as a `PushRecording` of `system`'s object.
+
+    **Arguments:** `push` (the `pushjax.MITPush`), `system` (the object: its polygon's
+    centroid in its own frame), and `align`, keyword arguments of
+    `pushjax.align_mitpush` (clock offsets, rate, largest gap).
+
+    The streams are resampled on the tip clock (`pushjax.align_mitpush`). The
+    readings are the world-frame force on the probe with its bias (identity sensor).
+    The true pose of the object's frame becomes that of its centroid,
+    $p_c = p_o + R(\psi)\,o$ with $o$ = `system.polygon.origin` (the centroid
+    in the frame the scenario's vertices are given in) and the yaw ψ.
+    """
+    a = align_mitpush(push, **align)
+    yaw = a.object_pose[:, 2]
+    ox, oy = (float(v) for v in np.asarray(system.polygon.origin))
+    centre = a.object_pose[:, :2] + np.stack(
+        [np.cos(yaw) * ox - np.sin(yaw) * oy, np.sin(yaw) * ox + np.cos(yaw) * oy], axis=1
+    )
+    return PushRecording(
+        t=a.t,
+        finger=a.tip,
+        raw=a.force,
+        raw_valid=np.asarray(a.force_valid, bool),
+        t0=float(a.t0),
+        sensor=ForceSensor(),
+        truth=np.concatenate([centre, yaw[:, None]], axis=1),
+        truth_valid=np.asarray(a.object_valid, bool),
+        source=a.source,
+    )
+
+
+def _estimator_fit(fit) -> tuple[str, ...]:
+    names = []
+    for name in fit:
+        if name not in ESTIMATE_PARAMETERS:
+            raise InputError(
+                f"estimate.fit: {name!r} is not one of {', '.join(ESTIMATE_PARAMETERS)}"
+            )
+        names += ESTIMATE_PARAMETERS[name]
+    return tuple(dict.fromkeys(names))
+
+
+def recording_push(recording: PushRecording) -> Push:
+    """The finger's `Push` over the recording: exact if it can be, else smoothed."""
+    try:
+        push, _ = push_from_positions(recording.t, recording.finger, source=recording.source)
+        return push
+    except RecordingError:
+        return fit_push(recording.t, recording.finger, source=recording.source).push
+
+
+def push_after(push: Push, t_start: float) -> Push:
+    """`push` restarted at `t_start`: the same finger motion, with t = 0 at `t_start`."""
+    p, v, _ = (np.asarray(x) for x in finger_motion(push, t_start))
+    durations = np.asarray(push.durations)
+    ends = np.cumsum(durations)
+    starts = ends - durations
+    rows = []
+    for start, end, acc in zip(starts, ends, np.asarray(push.accelerations), strict=True):
+        if end > t_start:
+            rows.append([end - max(start, t_start), *acc])
+    return Push(v, np.asarray(rows).reshape(-1, 3), position=p)
+
+
+def _speeds(push: Push, t: np.ndarray) -> np.ndarray:
+    v = jax.vmap(lambda s: finger_motion(push, s)[1])(jnp.asarray(t))
+    return np.linalg.norm(np.asarray(v), axis=1)
+
+
+def _circular_median(angles: np.ndarray) -> float:
+    """The angle minimising the summed angular distance to `angles` (on a fine grid)."""
+    grid = np.linspace(-np.pi, np.pi, 3601)
+    dist = np.abs(np.angle(np.exp(1j * (grid[:, None] - angles[None, :]))))
+    return float(grid[np.argmin(dist.sum(axis=1))])
+
+
+def true_contact(system: PushSystem, finger, pose) -> tuple[int, float, float]:
+    """The contact a true pose implies: `(edge, u, gap)` for a finger at `finger` (cm).
+
+    **Arguments:** `system` (the object and finger radius; its own `edge` is not
+    used), `finger` `(2,)` the finger centre (cm) and `pose` `(3,)` the object's true
+    centroid pose (cm, cm, rad).
+
+    For each pushable edge, the finger sits against it when the distance of the
+    finger centre from the edge's line is $r$; `gap` is that distance less $r$ (cm),
+    and the edge with the smallest |gap| among those the finger is beside is returned,
+    with `u` the contact's position along it (cm, `PushSystem.u_lo`..`u_hi`).
+    """
+    from .._estimators._mle import pushable_edges
+
+    x, y, theta = (float(v) for v in pose)
+    c, s = math.cos(theta), math.sin(theta)
+    rot = np.array([[c, -s], [s, c]])
+    # The finger centre in the body frame (centroid at the origin).
+    q = rot.T @ (np.asarray(finger, float) - np.array([x, y]))
+    poly = system.polygon
+    best = None
+    for e in pushable_edges(system):
+        n_b = np.asarray(poly.edge_normal[e])
+        t_b = np.asarray(poly.edge_tangent[e])
+        d = float(poly.edge_distance[e])
+        # n_b is the inward normal: the edge's points are -d n_b + u t_b, and a finger
+        # against it has its centre at -(d + r) n_b + u t_b (`pushjax.world_pose`).
+        gap = -float(q @ n_b) - d - float(system.finger_radius)
+        along = float(q @ t_b)
+        lo, hi = float(poly.edge_u_lo[e]), float(poly.edge_u_hi[e])
+        beside = lo - 1e-9 <= along <= hi + 1e-9
+        score = abs(gap) if beside else abs(gap) + min(abs(along - lo), abs(along - hi))
+        if best is None or score < best[0]:
+            best = (score, e, along, gap)
+    _, e, along, gap = best
+    return int(e), along, gap
+
+
+def estimate_recording(
+    system: PushSystem,
+    recording: PushRecording,
+    *,
+    edge=None,
+    fit=("bias",),
+    loss: str = "huber",
+    contact: str | None = None,
+    start_fraction: float = 0.1,
+    end_fraction: float = 0.9,
+    force_threshold: float | None = None,
+    num_samples: int | None = None,
+    starts: int = 12,
+    refit_noise: bool = True,
+) -> PushEstimate:
+    """The maximum-likelihood pose and motion of one recorded push (module docs).
+
+    **Arguments**
+
+    - `system`: the object, finger and friction guesses (`pushjax.PushSystem`; its
+      `edge` is the contact edge unless `edge` says otherwise).
+    - `recording`: the `PushRecording`.
+    - `edge`: None (the system's), an edge index, or `"auto"` (every pushable edge,
+      weighed by the Laplace evidence).
+    - `fit`: names from `ESTIMATE_PARAMETERS` besides `u0` (default `("bias",)`).
+    - `loss`: `"huber"` (default), `"cauchy"` or `"gaussian"`.
+    - `contact`: the contact model (`pushjax.MLEEstimator`; default from μ_c).
+    - `start_fraction`, `end_fraction`: the window (module docs).
+    - `force_threshold`: readings (less the bias guess) weaker than this (dyn) give no
+      contact angle guess (default 5 times the noise guess).
+    - `num_samples`: pad the window to this many samples (masked), so that recordings
+      of different lengths share one compiled fit; default the window's own length.
+    - `starts`: the restart grid of u₀ (`MLEEstimator.starts`).
+    - `refit_noise`: re-estimate the force noise from the residuals and fit again.
+
+    Raises `pushjax.RecordingError` (one line) when the finger never pushes or never
+    touches the object, and `pushjax.InputError` on bad options.
+    """
+    problem = prepare_recording(
+        system,
+        recording,
+        edge=edge,
+        fit=fit,
+        loss=loss,
+        contact=contact,
+        start_fraction=start_fraction,
+        end_fraction=end_fraction,
+        force_threshold=force_threshold,
+        num_samples=num_samples,
+        starts=starts,
+    )
+    return fit_recording(problem, refit_noise=refit_noise)
+
+
+@dataclass(frozen=True)
+class RecordingProblem:
+    """A recording made ready for the fit (`prepare_recording`): the estimator on the
+    window's push, its data (padded), the window `(i_s, i_e)`, whether to run the edge
+    bank, the noise guess, and the recording and its full push."""
+
+    estimator: MLEEstimator
+    data: MLEData
+    window: tuple
+    bank: bool
+    recording: PushRecording
+    push: Push
+
+
+def prepare_recording(
+    system: PushSystem,
+    recording: PushRecording,
+    *,
+    edge=None,
+    fit=("bias",),
+    loss: str = "huber",
+    contact: str | None = None,
+    start_fraction: float = 0.1,
+    end_fraction: float = 0.9,
+    force_threshold: float | None = None,
+    num_samples: int | None = None,
+    starts: int = 12,
+) -> RecordingProblem:
+    """Steps 1–3 of the module docs: the push, the window, the guesses and the data.
+
+    **Arguments:** `system`, `recording`, `edge`, `fit`, `loss`, `contact`,
+    `start_fraction`, `end_fraction`, `force_threshold`, `num_samples` and `starts`, as
+    for `estimate_recording`. **Returns** a `RecordingProblem`. Raises
+    `pushjax.RecordingError` (one line) when the finger never pushes or never touches
+    the object.
+    """
+    names = _estimator_fit(fit)
+    if edge not in (None, "auto"):
+        from .._estimators._mle import pushable_edges
+
+        if isinstance(edge, bool) or not isinstance(edge, int | np.integer):
+            raise InputError(f"estimate.edge: must be an edge index or 'auto', got {edge!r}")
+        if edge not in pushable_edges(system):
+            raise InputError(
+                f"estimate.edge: {edge} is not a pushable edge of the object; choose from "
+                f"{pushable_edges(system)}"
+            )
+    if not 0.0 < start_fraction < end_fraction <= 1.0:
+        raise InputError(
+            "estimate: need 0 < start_fraction < end_fraction <= 1, got "
+            f"{start_fraction}, {end_fraction}"
+        )
+    src = recording.source
+    t = np.asarray(recording.t, float)
+    h = float((t[-1] - t[0]) / (t.shape[0] - 1))
+    push = recording_push(recording)
+    speed = _speeds(push, t)
+    peak = float(speed.max())
+    if not peak > 0:
+        raise RecordingError(f"{src}: the finger never moves")
+    moving = np.flatnonzero(speed >= start_fraction * peak)
+    i_s = int(moving[0])
+    cruising = np.flatnonzero(speed >= end_fraction * peak)
+    i_e = int(cruising[-1])
+    if i_e - i_s + 1 < MIN_WINDOW:
+        raise RecordingError(
+            f"{src}: the finger pushes for only {i_e - i_s + 1} samples "
+            f"({(i_e - i_s) * h:.3g} s); the estimate needs >= {MIN_WINDOW}"
+        )
+    # Guesses from the still samples before the push.
+    still = np.flatnonzero((speed < 0.01 * peak) & recording.raw_valid)
+    still = still[still < i_s]
+    prior = None
+    if still.size >= 10:
+        bias0 = recording.raw[still].mean(axis=0)
+        spread = recording.raw[still].std(axis=0, ddof=1)
+        noise0 = float(spread.mean())
+        noise0 = noise0 if noise0 > 0 else DEFAULT_FORCE_NOISE
+        if "force_offset" in names and (spread > 0).all():
+            prior = (bias0, spread / np.sqrt(still.size))
+    else:
+        bias0 = np.asarray(recording.sensor.offset, float)
+        noise0 = DEFAULT_FORCE_NOISE
+    sensor0 = ForceSensor(
+        offset=bias0, rotation=float(recording.sensor.rotation), gain=recording.sensor.gain
+    )
+    window = np.arange(i_s, i_e + 1)
+    valid = np.asarray(recording.raw_valid[window], bool)
+    f_world = np.asarray(
+        jax.vmap(lambda r: sensor_force(sensor0, r))(jnp.asarray(recording.raw[window]))
+    )
+    magnitude = np.linalg.norm(f_world, axis=1)
+    threshold = 5.0 * noise0 if force_threshold is None else float(force_threshold)
+    strong = np.flatnonzero(valid & (magnitude > threshold))
+    if strong.size < MIN_WINDOW // 2:
+        raise RecordingError(
+            f"{src}: the finger never touches the object: only {strong.size} force readings "
+            f"above {threshold:.3g} dyn while it pushes (t = {t[i_s]:.3g} to {t[i_e]:.3g} s)"
+        )
+    first = strong[:20]
+    phi0 = _circular_median(np.arctan2(-f_world[first, 1], -f_world[first, 0]))
+    s0_guess = float(system.finger_radius) * phi0
+    # The data on the window, padded (masked) to `num_samples`.
+    K = window.size
+    size = K if num_samples is None else int(num_samples)
+    if size < K:
+        raise InputError(f"estimate.num_samples: {size} is fewer than the window's {K}")
+    times = h * np.arange(size)
+    raw = np.zeros((size, 2))
+    raw[:K] = recording.raw[window]
+    raw_valid = np.zeros(size, bool)
+    raw_valid[:K] = valid
+    data = MLEData(
+        jnp.asarray(times),
+        jnp.full(size, s0_guess),
+        jnp.asarray(np.arange(size) < K),
+        jnp.asarray(raw),
+        jnp.asarray(raw_valid),
+    )
+    model_push = push_after(push, float(t[i_s]))
+    model_push = pad_push(model_push, max(8, int(model_push.durations.shape[0])))
+    est = MLEEstimator(
+        system
+        if edge in (None, "auto")
+        else eqx.tree_at(lambda s: s.edge, system, jnp.asarray(edge)),
+        model_push,
+        measurement="force",
+        contact=contact,
+        fit=names,
+        force_sensor=sensor0,
+        force_noise=noise0,
+        sample_rate=1.0 / h,
+        loss=loss,
+        starts=starts,
+        offset_prior=prior,
+    )
+    return RecordingProblem(est, data, (i_s, i_e), edge == "auto", recording, push)
+
+
+def fit_recording(problem: RecordingProblem, *, refit_noise: bool = True) -> PushEstimate:
+    """Steps 4–5 of the module docs: the fit, and its repeat with the residuals' noise.
+
+    **Arguments:** `problem` (a `RecordingProblem` from `prepare_recording`) and
+    `refit_noise` (re-estimate the force noise from the residuals and fit again,
+    default True). **Returns** a `PushEstimate`.
+    """
+    est, data, bank = problem.estimator, problem.data, problem.bank
+    i_s, i_e = problem.window
+    K = i_e - i_s + 1
+    valid = np.asarray(data.raw_valid)[:K]
+    noise0 = float(est.force_noise)
+    fit_fn = _bank_fn if bank else _fit_fn
+
+    def run(e):
+        result = fit_fn(e, data)
+        if bank:
+            k = int(np.argmax(np.asarray(result.probabilities)))
+            return result, jax.tree.map(lambda a: a[k], result.fits)
+        return None, result
+
+    bank_result, best = run(est)
+    noise = noise0
+    if refit_noise:
+        residual = _raw_residuals(est, data, best.theta, K, valid, bank_result)
+        mad = 1.4826 * float(np.median(np.abs(residual - np.median(residual))))
+        if np.isfinite(mad) and mad > 0:
+            noise = mad
+            est = eqx.tree_at(lambda x: x.force_noise, est, jnp.asarray(noise))
+            bank_result, best = run(est)
+    return _estimate(est, data, bank_result, best, problem.recording, problem.push, i_s, i_e, noise)
+
+
+@eqx.filter_jit
+def _fit_fn(est, data):
+    return mle_fit(est, data, jnp.full(4, jnp.nan))
+
+
+def _bank_fn(est, data):
+    from .._estimators._mle import pushable_edges
+
+    return _bank_jit(est, data, pushable_edges(est.system))
+
+
+@eqx.filter_jit
+def _bank_jit(est, data, edges):
+    return mle_edge_bank(est, data, edges)
+
+
+@eqx.filter_jit
+def _predict(est, data, theta):
+    return predicted_readings(est, data, theta)
+
+
+def _with_edge(est: MLEEstimator, bank_result) -> MLEEstimator:
+    if bank_result is None:
+        return est
+    k = int(np.argmax(np.asarray(bank_result.probabilities)))
+    return eqx.tree_at(lambda x: x.system.edge, est, bank_result.edges[k])
+
+
+def _raw_residuals(est, data, theta, K, valid, bank_result) -> np.ndarray:
+    est = _with_edge(est, bank_result)
+    predicted = np.asarray(_predict(est, data, theta)["raw"])[:K]
+    return (predicted - np.asarray(data.raw)[:K])[valid].reshape(-1)
+
+
+def _status_labels(flags: int) -> tuple[str, ...]:
+    if flags == 0:
+        return ("ok",)
+    return tuple(f.name.lower() for f in MLEStatus if f and flags & f)
+
+
+def _estimate(est, data, bank_result, best, recording, push, i_s, i_e, noise) -> PushEstimate:
+    est = _with_edge(est, bank_result)
+    K = i_e - i_s + 1
+    system = est.system
+    names = est.parameter_names()
+    theta = np.asarray(best.theta)
+    theta_std = np.asarray(best.theta_std)
+    params = {}
+    for name, value, std in zip(names, theta, theta_std, strict=True):
+        params[_REPORT_NAMES.get(name, name)] = (float(value), float(std))
+    states = np.asarray(best.states)[:K]
+    pose = np.asarray(best.pose)[:K]
+    pose_std = np.asarray(best.pose_std)[:K]
+    u_std = np.asarray(best.states_std)[:K, 1]
+    fitted = _system_at(est, theta)
+
+    def velocity(x, tau):
+        _, v_F, _ = finger_motion(est.push, tau)
+        _, n, tangent = contact_frame(fitted, x[0])
+        v_n = jnp.dot(v_F, n) - x[1] * x[2]
+        return x[3] * tangent + v_n * n
+
+    tau = np.asarray(data.times)[:K]
+    vel = np.asarray(jax.vmap(velocity)(jnp.asarray(states), jnp.asarray(tau)))
+    predicted = _predict(est, data, best.theta)["raw"]
+    sensor = _fitted_sensor(est, theta)
+    to_force = jax.vmap(lambda r: sensor_force(sensor, r))
+    force = np.asarray(to_force(jnp.asarray(np.asarray(data.raw)[:K])))
+    predicted_force = np.asarray(to_force(predicted[:K]))
+    edge = int(system.edge)
+    probabilities = None
+    if bank_result is not None:
+        probabilities = {
+            int(e): float(p)
+            for e, p in zip(
+                np.asarray(bank_result.edges), np.asarray(bank_result.probabilities), strict=True
+            )
+        }
+    return PushEstimate(
+        source=recording.source,
+        edge=edge,
+        edge_probabilities=probabilities,
+        params=params,
+        t=recording.t0 + np.asarray(recording.t)[i_s : i_e + 1],
+        states=states,
+        pose=pose,
+        pose_std=pose_std,
+        u_std=u_std,
+        velocity=vel,
+        force=force,
+        predicted_force=predicted_force,
+        force_valid=np.asarray(data.raw_valid)[:K],
+        loss=float(best.cost),
+        samples_used=int(np.sum(np.asarray(data.raw_valid)[:K])),
+        force_noise=float(noise),
+        status=_status_labels(int(best.status)),
+        window=(int(i_s), int(i_e)),
+        system=fitted,
+        push=est.push,
+    )
+
+
+def _system_at(est: MLEEstimator, theta) -> PushSystem:
+    from .._estimators._mle import _system, _unpack
+
+    return _system(est, _unpack(est, jnp.asarray(theta)))
+
+
+def _fitted_sensor(est: MLEEstimator, theta) -> ForceSensor:
+    from .._estimators._mle import _unpack
+    from .._sensing._force_sensor import sensor_from_arrays
+
+    parts = _unpack(est, jnp.asarray(theta))
+    return sensor_from_arrays(
+        parts.get("force_offset", est.force_sensor.offset),
+        parts.get("force_rotation", est.force_sensor.rotation),
+        parts.get("force_gain", est.force_sensor.gain),
+    )
+
+
+def _wrap(a):
+    return (np.asarray(a) + np.pi) % (2 * np.pi) - np.pi
+
+
+def score_estimate(estimate: PushEstimate, recording: PushRecording, system: PushSystem):
+    """Errors of `estimate` against the recording's true pose (module docs), or None.
+
+    **Arguments:** `estimate` (the `PushEstimate`), `recording` (its `PushRecording`,
+    with `truth`) and `system` (the object, to find the true contact edge and u₀).
+
+    Returns a dict: `final_position_error_cm`, `final_yaw_error_deg`, `pose_rmse_cm`,
+    `pose_rmse_deg`, `u0_error_cm` (None when the estimate chose a wrong edge),
+    `edge_correct`, `true_edge`, `true_u0_cm`, `samples`, and `baseline` with the same
+    errors for "the object does not move".
+    """
+    if recording.truth is None:
+        return None
+    i_s, i_e = estimate.window
+    idx = np.arange(i_s, i_e + 1)
+    ok = np.asarray(recording.truth_valid, bool)[idx]
+    if not ok.any():
+        return None
+    truth = np.asarray(recording.truth)[idx]
+    first = int(np.flatnonzero(ok)[0])
+    last = int(np.flatnonzero(ok)[-1])
+    edge, along, _ = true_contact(system, recording.finger[idx[first]], truth[first])
+    u_true = along
+    sys_e = eqx.tree_at(lambda s: s.edge, system, jnp.asarray(edge))
+    mid = 0.5 * float(sys_e.u_lo + sys_e.u_hi)
+
+    def errors(pose, u0):
+        u0_error = None if u0 is None else float(abs(u0 - u_true))
+        dp = np.linalg.norm(pose[:, :2] - truth[:, :2], axis=1)
+        dth = np.degrees(np.abs(_wrap(pose[:, 2] - truth[:, 2])))
+        return {
+            "final_position_error_cm": float(dp[last]),
+            "final_yaw_error_deg": float(dth[last]),
+            "pose_rmse_cm": float(np.sqrt(np.mean(dp[ok] ** 2))),
+            "pose_rmse_deg": float(np.sqrt(np.mean(dth[ok] ** 2))),
+            "u0_error_cm": u0_error,
+        }
+
+    still = np.broadcast_to(truth[first], truth.shape)
+    u0_hat = estimate.params["u0"][0]
+    # On a wrong edge, u0 has no error to speak of.
+    out = errors(estimate.pose, u0_hat if estimate.edge == edge else None)
+    out.update(
+        edge_correct=bool(estimate.edge == edge),
+        true_edge=int(edge),
+        true_u0_cm=float(u_true),
+        samples=int(ok.sum()),
+        baseline=errors(still, mid),
+    )
+    return out
