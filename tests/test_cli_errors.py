@@ -77,6 +77,9 @@ def _one_line(capsys) -> str:
         (["observability", "{good}", "--order", "9"], "--order: must be in 1..6"),
         (["record", "{good}", "--out", "{tmp}/r.csv", "--gain", "1,0"], "gains must be > 0"),
         (["calibrate", "{good}", "{missing}"], "cannot read recording"),
+        (["estimate", "{missing}", "{good}"], "cannot read scenario file"),
+        (["estimate", "{good}", "{missing}.csv"], "cannot read recording"),
+        (["estimate", "{good}", "{good}"], "cannot tell the format"),
         (["table1", "--trials", "0"], "--trials: must be >= 1"),
         (["table1", "--noise", "-1"], "--noise: must be a number of degrees >= 0"),
         (["figure1", "--out", "{tmp}/f", "--duration", "-1"], "--duration: must be"),
@@ -194,6 +197,10 @@ LIBRARY_CASES = {
     "stack": lambda: pushjax.stack([]),
     "calibrate": lambda: pushjax.calibrate(_system(), [], normal_angle=math.pi / 2),
     "recording": lambda: pushjax.check_recording([0.0, 1.0], [[0, 0]] * 2, [[0, 0]] * 2),
+    "mitpush": lambda: pushjax.check_mitpush([[0, 0, 0]], [[0, 0, 0, 0]], [[0, 0, 0, 0]]),
+    "estimate_recording": lambda: pushjax.prepare_recording(
+        _system(), pushjax.PushRecording(*([None] * 4)), fit=("friction",)
+    ),
 }
 
 

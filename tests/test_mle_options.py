@@ -98,3 +98,34 @@ def test_covariance_does_not_depend_on_units():
     J1 = J.copy()
     J1[:, 3] = 1e-6 * J1[:, 0]
     assert bool(_covariance(jnp.asarray(J1))[1])
+
+
+def test_support_pressure_is_recovered_from_exact_force_readings():
+    """Exact force readings of a frictionless push with β = 0.5 give back β (and u₀,
+    s₀) to 1e-6, the model's β = 0 guess notwithstanding: the estimator fits the
+    support-pressure share through `jax.jacfwd` of the friction law."""
+    import jax
+
+    def system(beta):
+        return pushjax.PushSystem(
+            pushjax.Polygon(SQUARE), finger_radius=0.5, support_mu=0.3, contact_mu=0.0,
+            support_pressure=beta, mass=500.0,
+        )  # fmt: skip
+
+    push = pushjax.Push([0.0, 8.0], position=(0.0, -5.0))
+    truth = system(0.5)
+    x0 = pushjax.initial_state(truth, push, contact=2.0, normal_angle=math.pi / 2)
+    traj = pushjax.simulate(truth, push, x0, 0.8, num_samples=201)
+    assert int(traj.outcome) == 0
+    force = jax.vmap(lambda s, fn, ft: pushjax.finger_force(truth, s, fn, ft))(
+        traj.s, traj.f_n, traj.f_t
+    )
+    data = pushjax.MLEData(traj.t, traj.s, jnp.ones(201, bool), force)
+    est = pushjax.MLEEstimator(
+        system(0.0), push, measurement="force", fit=("support_pressure",), sample_rate=250.0,
+        force_noise=100.0, starts=6,
+    )  # fmt: skip
+    fit = jax.jit(pushjax.mle_fit)(est, data, jnp.asarray(x0))
+    theta = np.asarray(fit.theta)
+    np.testing.assert_allclose(theta, [float(x0[0]), 2.0, 0.5], atol=1e-6)
+    assert int(fit.status) == 0 and np.all(np.isfinite(np.asarray(fit.theta_std)))

@@ -49,8 +49,10 @@ likelihood has a second minimum across the fold (in frictionless contact at rest
 $\dot\omega_0 = -uF_n/(u^2 + \rho^2)$ takes one value at $u$ and $\rho^2/u$), so a
 *restart* evaluates the cost on `starts` values of $u_0$ evenly spaced on the edge
 (vmapped, no derivatives; $s_0$ at the first reading, its error profiled out as a
-constant shift of the readings), runs the steps from the grid's two lowest local minima and
-from the previous solution, and keeps the most likely.
+constant shift of the readings; with force readings of Coulomb contact, also at $s_0$
+shifted by $\pm r\arctan\mu_c$, the friction cone's edges), runs the steps from
+the grid's two lowest local minima and from the previous solution, and keeps the most
+likely.
 
 **Mode switches and events.** Frictionless and rolling contact have one mode for the
 whole horizon, so no event or switch lies inside the solve: the derivative is that of
@@ -699,27 +701,41 @@ def _steps(est, data, mask, t1, theta0, damping, iterations) -> _Fit:
     return _Fit(theta, cost, J, states, S, ok & jnp.isfinite(cost), lam)
 
 
+def _s0_shifts(est: MLEEstimator) -> Array:
+    """Shifts of the restart grid's `s₀` (cm): 0, and with force readings of Coulomb
+    contact also ± r·atan μ_c, since the force on the finger points along the normal
+    only up to the friction angle (`pushjax.contact_angle`)."""
+    if est.measurement == "force" and est.contact == "coulomb":
+        angle = jnp.arctan(est.system.contact_mu)
+        return est.system.finger_radius * angle * jnp.array([0.0, -1.0, 1.0])
+    return jnp.zeros(1)
+
+
 def _starts(est: MLEEstimator, data: MLEData, theta: Array) -> Array:
-    """Restart points `(starts + 1, P)`: `u₀` evenly spaced on the edge, then `theta`.
+    """Restart points `(S·starts + 1, P)`: `u₀` evenly spaced on the edge for each of
+    the S shifts of `s₀` (`_s0_shifts`), then `theta`.
 
     The grid's `s₀` is the first valid reading less the offset (the contact is seen),
-    its other unknowns `theta`'s; a `"full"` grid point starts at rest.
+    shifted, and its other unknowns `theta`'s; a `"full"` grid point starts at rest.
     """
     sys = est.system
-    grid = sys.u_lo + (sys.u_hi - sys.u_lo) * (jnp.arange(est.starts) + 0.5) / est.starts
+    u_grid = sys.u_lo + (sys.u_hi - sys.u_lo) * (jnp.arange(est.starts) + 0.5) / est.starts
     first = jnp.argmax(data.valid)
     s_first = jnp.where(jnp.any(data.valid), data.s[first], theta[0])
     s_first = jnp.where(jnp.isfinite(s_first), s_first, theta[0])
     if "offset" in est.fit:
         s_first = s_first - sys.finger_radius * jnp.deg2rad(_unpack(est, theta)["offset"])
 
-    def start(u):
-        t = theta.at[0].set(s_first).at[1].set(u)
+    def start(shift, u):
+        s0 = s_first + shift
+        t = theta.at[0].set(s0).at[1].set(u)
         if est.initial == "full":
-            t = t.at[: est.order].set(_rest_state(est, s_first, u))
+            t = t.at[: est.order].set(_rest_state(est, s0, u))
         return t
 
-    return jnp.concatenate([jax.vmap(start)(grid), theta[None]])
+    shifts = _s0_shifts(est)
+    grid = jax.vmap(lambda sh: jax.vmap(lambda u: start(sh, u))(u_grid))(shifts)
+    return jnp.concatenate([grid.reshape(-1, theta.shape[0]), theta[None]])
 
 
 #: A restart refines this many of the grid's local minima (and the previous solution).
@@ -749,9 +765,12 @@ def _restart(est, data, mask, t1, theta, iterations) -> tuple[_Fit, Array]:
         return jnp.where(ok & jnp.all(jnp.isfinite(r)), jnp.sum(r**2), jnp.inf)
 
     grid_cost = jax.vmap(cost)(grid)
-    left = jnp.concatenate([jnp.full(1, jnp.inf), grid_cost[:-1]])
-    right = jnp.concatenate([grid_cost[1:], jnp.full(1, jnp.inf)])
-    minima = jnp.where((grid_cost <= left) & (grid_cost <= right), grid_cost, jnp.inf)
+    # Local minima in u₀, along each row of one s₀ shift.
+    rows = grid_cost.reshape(-1, est.starts)
+    edge = jnp.full((rows.shape[0], 1), jnp.inf)
+    left = jnp.concatenate([edge, rows[:, :-1]], axis=1)
+    right = jnp.concatenate([rows[:, 1:], edge], axis=1)
+    minima = jnp.where((rows <= left) & (rows <= right), rows, jnp.inf).reshape(-1)
     chosen = jnp.argsort(minima)[:REFINED_MINIMA]
     # Where fewer minima exist, the next lowest grid points stand in (never an inf pick).
     chosen = jnp.where(
@@ -816,7 +835,8 @@ class MLEFit(NamedTuple):
     - `log_evidence`: the Laplace approximation of $\\log p(\\text{data})$ with a
       uniform prior of $u_0$ on the edge (flat for the other unknowns; constants
       common to every edge of one object dropped; see `pushjax.mle_edge_bank`).
-    - `start_cost`: the cost at each point of the restart's grid of u₀ (`starts`);
+    - `start_cost`: the cost at each point of the restart's grid of u₀ (`starts`; for
+      force readings of Coulomb contact, three rows of s₀, `_s0_shifts`, one after the other);
       `status`: `MLEStatus`.
     """
 
