@@ -189,12 +189,19 @@ def test_auto_edge_finds_the_edge(tmp_path):
 
 
 def test_pushjax_csv_recording(tmp_path):
-    """A pushjax CSV of a frictionless push: u0 within 3 standard errors of the truth."""
+    """A pushjax CSV of a frictionless push, read through a calibrated sensor
+    (`--sensor calibration.json`, as `pushjax calibrate` writes it): u0 within 3
+    standard errors of the truth."""
     system = pushjax.PushSystem(pushjax.Polygon(SQUARE), edge=0, finger_radius=1.0,
                                 support_mu=0.3, contact_mu=0.0, mass=100.0)  # fmt: skip
     push = pushjax.Push([0.0, 5.0], [[0.5, 2.0, 0.0]], position=(0.0, -5.5))
     x0 = pushjax.initial_state(system, push, contact=1.0, normal_angle=math.pi / 2)
-    sensor = pushjax.ForceSensor()
+    sensor = pushjax.ForceSensor(offset=(300.0, -200.0), rotation=0.02, gain=(1.05, 0.97))
+    calibration = tmp_path / "calibration.json"
+    calibration.write_text(
+        json.dumps({"offset": [300.0, -200.0], "rotation_deg": math.degrees(0.02),
+                    "gain": [1.05, 0.97]})
+    )  # fmt: skip
     rec = pushjax.synthetic_recording(system, push, x0, 0.6, sensor, 300.0,
                                       jax.random.PRNGKey(1), rate=250.0)  # fmt: skip
     csv = tmp_path / "push.csv"
@@ -204,7 +211,8 @@ def test_pushjax_csv_recording(tmp_path):
         "radius = 0.475", "radius = 1.0").replace("support = 0.4", "support = 0.3").replace(
         "contact = 0.15", "contact = 0.0"))  # fmt: skip
     out = tmp_path / "out"
-    assert main(["estimate", str(scenario), str(csv), "--fit", "u0", "--out", str(out)]) == 0
+    argv = ["estimate", str(scenario), str(csv), "--fit", "u0", "--sensor", str(calibration)]
+    assert main([*argv, "--out", str(out)]) == 0
     result = json.loads((out / "push" / "estimate.json").read_text())
     assert "score" not in result
     assert abs(result["u0"] - 1.0) < 3 * result["u0_stderr"] + 1e-3
@@ -265,6 +273,7 @@ def test_bad_options_exit_2(mit, capsys):
         (["--fit", "u0,banana"], "--fit"),
         (["--edge", "7"], "estimate.edge"),
         (["--edge", "x"], "--edge"),
+        (["--sensor", str(scenario)], "--sensor"),
     ):
         assert main(["estimate", str(scenario), str(path), *argv]) == 2
         assert expected in _one_error_line(capsys)

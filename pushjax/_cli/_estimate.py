@@ -96,13 +96,40 @@ def _format(path: Path, fmt: str) -> str:
     )
 
 
-def _read(path: Path, fmt: str, system):
+def _sensor(path):
+    """The `ForceSensor` of a `pushjax calibrate` result (`calibration.json`), or None."""
+    if path is None:
+        return None
+    from .._sensing import ForceSensor
+
+    try:
+        data = json.loads(Path(path).read_text())
+        return ForceSensor(
+            offset=data["offset"],
+            rotation=math.radians(float(data["rotation_deg"])),
+            gain=data["gain"],
+        )
+    except OSError as e:
+        raise CLIError(f"pushjax: error: --sensor: cannot read {path} ({e.strerror})") from None
+    except (ValueError, KeyError, TypeError) as e:
+        raise CLIError(
+            f"pushjax: error: --sensor: {path} is not a calibration.json of pushjax calibrate "
+            f"(offset, rotation_deg, gain): {e}"
+        ) from None
+
+
+def _read(path: Path, fmt: str, system, sensor):
     from .._experiments._recorded_push import csv_push_recording, mitpush_recording
     from .._sensing import read_mitpush, read_recording
 
     if _format(path, fmt) == "mitpush":
+        if sensor is not None:
+            raise CLIError(
+                f"pushjax: error: --sensor: {path.name} is an MIT Push file, whose forces are "
+                "already in the base frame"
+            )
         return mitpush_recording(read_mitpush(path), system)
-    return csv_push_recording(read_recording(path))
+    return csv_push_recording(read_recording(path), sensor)
 
 
 def _edge(value: str):
@@ -134,7 +161,8 @@ def _run(args) -> int:
     edge = None if args.edge is None else _edge(args.edge)
     system = load_object(args.scenario)
     paths = [Path(p) for p in args.recordings]
-    recordings = [_read(path, args.format, system) for path in paths]
+    sensor = _sensor(args.sensor)
+    recordings = [_read(path, args.format, system, sensor) for path in paths]
     options = dict(edge=edge, fit=fit, loss=ROBUST[args.robust], contact=args.contact)
     problems = [prepare_recording(system, rec, **options) for rec in recordings]
     # One compiled fit for all: windows padded to a common length.
@@ -228,6 +256,12 @@ def register(subparsers) -> None:
         "--contact",
         choices=("frictionless", "rolling", "coulomb"),
         help="contact model (default from the scenario's friction.contact)",
+    )
+    p.add_argument(
+        "--sensor",
+        metavar="calibration.json",
+        help="the force sensor of pushjax CSV recordings, as pushjax calibrate wrote it "
+        "(default: raw readings are the force on the finger)",
     )
     p.add_argument("--out", metavar="DIR", help="write DIR/<recording>/estimate.json, ...")
     p.add_argument("--json", action="store_true", help="print the results as JSON on stdout")
