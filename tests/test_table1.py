@@ -174,6 +174,9 @@ def test_cli_table1_json_and_files(rolling, tmp_path, capsys):
         assert keys <= set(row)
         assert row["contact"] == "rolling" and row["estimator"] == "gho" and row["tests"] == 2
     assert {"choices", "settings"} <= set(doc)
+    # Compiling and running apart (pushjax._cli._timing): they add up to the wall time.
+    assert doc["compile_s"] >= 0 and doc["run_s"] >= 0
+    assert doc["compile_s"] + doc["run_s"] == pytest.approx(doc["wall_s"], rel=1e-12)
     for name in ("table1.csv", "table1.json", "table1.png"):
         assert (tmp_path / name).stat().st_size > 0
     assert json.loads((tmp_path / "table1.json").read_text())["rows"] == doc["rows"]

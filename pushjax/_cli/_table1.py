@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from ._main import CLIError
+from ._timing import compile_timer
 
 __all__ = ["register"]
 
@@ -218,7 +219,7 @@ def run_table1(args) -> dict:
             "laptop CPU, less when the compile cache has them) ...",
             file=sys.stderr,
         )
-    with _stdout_to_stderr(args.distributed):
+    with _stdout_to_stderr(args.distributed), compile_timer() as compiling:
         records, _ = table1(
             args.trials,
             args.seed,
@@ -236,7 +237,17 @@ def run_table1(args) -> dict:
             edge=args.edge,
         )
     wall = time.perf_counter() - start
-    return {"rows": records, "settings": settings, "choices": CHOICES, "wall_s": wall}
+    compile_s = min(compiling.seconds, wall)
+    return {
+        "rows": records,
+        "settings": settings,
+        "choices": CHOICES,
+        "wall_s": wall,
+        # Tracing, lowering and compiling (or loading from the compile cache), and the
+        # rest: `pushjax._cli._timing`.
+        "compile_s": compile_s,
+        "run_s": wall - compile_s,
+    }
 
 
 def _check_distributed(args) -> None:
@@ -283,7 +294,11 @@ def _run(args) -> int:
         print("\nChoices the paper leaves open:")
         for key, value in CHOICES.items():
             print(f"  {key}: {value}")
-        print(f"\nwall time {doc['wall_s']:.1f} s (compilation included)")
+        print(
+            f"\nwall time {doc['wall_s']:.1f} s: compiling {doc['compile_s']:.1f} s "
+            f"(tracing, lowering, compiling or loading from the cache), running "
+            f"{doc['run_s']:.1f} s"
+        )
     if args.out:
         out = Path(args.out)
         out.mkdir(parents=True, exist_ok=True)
