@@ -124,8 +124,13 @@ _TYPES = {
 
 def parse_scenario(data: dict[str, Any], source: str = "<scenario>") -> Scenario:
     """Validate a scenario already parsed into a dict (see the module docstring)."""
+    return _parse_from(data, source)
+
+
+def _parse_from(data: dict[str, Any], source: str, object_only: bool = False):
+    """`_parse`, with its errors prefixed by `source` (one line)."""
     try:
-        return _parse(data)
+        return _parse(data, object_only)
     except InputError as e:  # ours, or the constructors', which name their key
         raise ScenarioError(f"{source}: {e}") from e
 
@@ -196,35 +201,29 @@ def _parse(data: dict[str, Any], object_only: bool = False) -> Scenario | PushSy
     return Scenario(system, push, state0, duration, "", data)
 
 
-def load_object(path) -> PushSystem:
-    """The `PushSystem` of a scenario file whose `[push]` and `[initial]` are optional
-    (checked if present); raises `ScenarioError` (one line)."""
-    path = Path(path)
+def _read_toml(path: Path) -> dict[str, Any]:
+    """The TOML file at `path` as a dict; raises `ScenarioError` (one line)."""
     try:
         text = path.read_text(encoding="utf-8")
     except OSError as e:
         raise ScenarioError(f"{path}: cannot read scenario file ({e.strerror})") from None
     try:
-        data = tomllib.loads(text)
+        return tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
         raise ScenarioError(f"{path}: not valid TOML ({e})") from None
-    try:
-        return _parse(data, object_only=True)
-    except InputError as e:
-        raise ScenarioError(f"{path}: {e}") from e
+
+
+def load_object(path) -> PushSystem:
+    """The `PushSystem` of a scenario file whose `[push]` and `[initial]` are optional
+    (checked if present); raises `ScenarioError` (one line)."""
+    path = Path(path)
+    return _parse_from(_read_toml(path), str(path), object_only=True)
 
 
 def load_scenario(path) -> Scenario:
     """Read and validate a scenario TOML file; raises `ScenarioError` (one line)."""
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as e:
-        raise ScenarioError(f"{path}: cannot read scenario file ({e.strerror})") from None
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as e:
-        raise ScenarioError(f"{path}: not valid TOML ({e})") from None
+    data = _read_toml(path)
     scenario = parse_scenario(data, str(path))
     return Scenario(
         scenario.system, scenario.push, scenario.state0, scenario.duration, str(path), data

@@ -110,7 +110,7 @@ from .._model._dynamics import (
     world_pose,
 )
 from .._model._push import Push, finger_motion, jump_times
-from .._model._system import OBSERVED_CONTACTS, PushSystem, known_contact
+from .._model._system import PushSystem, known_contact
 from .._sensing._force_sensor import (
     ForceSensor,
     finger_force,
@@ -134,6 +134,7 @@ __all__ = [
     "mle_edge_bank",
     "mle_estimate",
     "mle_fit",
+    "fitted_sensor",
     "mle_information",
     "predicted_readings",
     "pushable_edges",
@@ -141,8 +142,6 @@ __all__ = [
 
 INITIALS = ("rest", "full")
 MEASUREMENTS = ("angle", "force", "both")
-#: The contact models of the estimator: the observers' two, and Coulomb friction.
-CONTACTS = (*OBSERVED_CONTACTS, "coulomb")
 #: The losses of a residual and their default scales k (in σ): 95% efficiency at the
 #: Gaussian (Huber 1964; Holland and Welsch 1977).
 LOSSES = {"gaussian": None, "huber": 1.345, "cauchy": 2.3849}
@@ -293,7 +292,7 @@ class MLEEstimator(AbstractEstimator):
         self.system = system
         self.push = push
         self.noise = jnp.asarray(positive_number(noise, "mle.noise"))
-        self.contact = _contact(system, contact)
+        self.contact = known_contact(system, contact, "mle.contact", "the estimator", coulomb=True)
         if initial not in INITIALS:
             raise InputError(f"mle.initial: must be one of {INITIALS}, got {initial!r}")
         self.initial = initial
@@ -414,34 +413,6 @@ class MLEData(NamedTuple):
     valid: Array
     raw: Array | None = None
     raw_valid: Array | None = None
-
-
-def _contact(system: PushSystem, contact: str | None) -> str:
-    """The estimator's contact model (see `MLEEstimator`); raises `InputError`."""
-    if contact is None:
-        try:
-            mu_c = float(system.contact_mu)
-        except jax.errors.ConcretizationTypeError:
-            raise InputError(
-                f"mle.contact: system.contact_mu is traced; pass contact= one of {CONTACTS}"
-            ) from None
-        if 0.0 < mu_c < np.inf:
-            return "coulomb"
-        return known_contact(system, None, "mle.contact", "the estimator")
-    if contact == "coulomb":
-        try:
-            mu_c = float(system.contact_mu)
-        except jax.errors.ConcretizationTypeError:
-            return contact
-        if not np.isfinite(mu_c):
-            raise InputError(
-                "mle.contact: 'coulomb' needs a finite contact friction; system.contact_mu "
-                "is inf (rolling only: use contact='rolling')"
-            )
-        return contact
-    if contact not in CONTACTS:
-        raise InputError(f"mle.contact: must be one of {CONTACTS}, got {contact!r}")
-    return known_contact(system, contact, "mle.contact", "the estimator")
 
 
 def _unpack(est: MLEEstimator, theta: Array) -> dict[str, Array]:
@@ -594,6 +565,25 @@ def _robust(est: MLEEstimator, r: Array) -> Array:
     return k * jnp.where(small, x * (1.0 - 0.25 * x * x), big)
 
 
+def fitted_sensor(est: MLEEstimator, parts) -> ForceSensor:
+    """The force sensor with the fitted offsets, rotation and gains of `parts` (the
+    unpacked θ) in place, the estimator's known values elsewhere."""
+    return sensor_from_arrays(
+        parts.get("force_offset", est.force_sensor.offset),
+        parts.get("force_rotation", est.force_sensor.rotation),
+        parts.get("force_gain", est.force_sensor.gain),
+    )
+
+
+def _raw_readings(est: MLEEstimator, system: PushSystem, parts, states, forces) -> Array:
+    """The noise-free raw force readings `(K, 2)` (dyn) of states `(K, 4)` and contact
+    forces `(K, 2)` `(f_n, f_t)` (dyn)."""
+    sensor = fitted_sensor(est, parts)
+    return jax.vmap(lambda x, f: sensor_reading(sensor, finger_force(system, x[0], f[0], f[1])))(
+        states, forces
+    )
+
+
 def _residual(est: MLEEstimator, theta: Array, data: MLEData, mask: Array, t1):
     """Whitened residuals `r` (module docs) of the samples where `mask`, and the states.
 
@@ -608,14 +598,7 @@ def _residual(est: MLEEstimator, theta: Array, data: MLEData, mask: Array, t1):
         s_safe = jnp.where(use, data.s, 0.0)
         r.append(jnp.where(use, _robust(est, (states[:, 0] + offset - s_safe) / sigma), 0.0))
     if est.measurement in ("force", "both"):
-        sensor = sensor_from_arrays(
-            parts.get("force_offset", est.force_sensor.offset),
-            parts.get("force_rotation", est.force_sensor.rotation),
-            parts.get("force_gain", est.force_sensor.gain),
-        )
-        predicted = jax.vmap(
-            lambda x, f: sensor_reading(sensor, finger_force(system, x[0], f[0], f[1]))
-        )(states, forces)
+        predicted = _raw_readings(est, system, parts, states, forces)
         raw_valid = data.valid if data.raw_valid is None else data.raw_valid
         use = (mask & raw_valid)[:, None]
         raw_safe = jnp.where(use, data.raw, 0.0)
@@ -638,14 +621,7 @@ def predicted_readings(est: MLEEstimator, data: MLEData, theta: Array) -> dict[s
     states, forces, system, parts, _ = _model(est, jnp.asarray(theta), data.times, data.times[-1])
     out = {"s": states[:, 0] + system.finger_radius * jnp.deg2rad(parts.get("offset", 0.0))}
     if est.measurement in ("force", "both"):
-        sensor = sensor_from_arrays(
-            parts.get("force_offset", est.force_sensor.offset),
-            parts.get("force_rotation", est.force_sensor.rotation),
-            parts.get("force_gain", est.force_sensor.gain),
-        )
-        out["raw"] = jax.vmap(
-            lambda x, f: sensor_reading(sensor, finger_force(system, x[0], f[0], f[1]))
-        )(states, forces)
+        out["raw"] = _raw_readings(est, system, parts, states, forces)
     return out
 
 

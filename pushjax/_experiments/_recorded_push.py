@@ -571,10 +571,10 @@ def _predict(est, data, theta):
 
 
 def _with_edge(est: MLEEstimator, bank_result) -> MLEEstimator:
+    """`est` on the bank's most probable edge (`EdgeBank.best`), if a bank ran."""
     if bank_result is None:
         return est
-    k = int(np.argmax(np.asarray(bank_result.probabilities)))
-    return eqx.tree_at(lambda x: x.system.edge, est, bank_result.edges[k])
+    return eqx.tree_at(lambda x: x.system.edge, est, bank_result.best)
 
 
 def _raw_residuals(est, data, theta, K, valid, bank_result) -> np.ndarray:
@@ -658,15 +658,9 @@ def _system_at(est: MLEEstimator, theta) -> PushSystem:
 
 
 def _fitted_sensor(est: MLEEstimator, theta) -> ForceSensor:
-    from .._estimators._mle import _unpack
-    from .._sensing._force_sensor import sensor_from_arrays
+    from .._estimators._mle import _unpack, fitted_sensor
 
-    parts = _unpack(est, jnp.asarray(theta))
-    return sensor_from_arrays(
-        parts.get("force_offset", est.force_sensor.offset),
-        parts.get("force_rotation", est.force_sensor.rotation),
-        parts.get("force_gain", est.force_sensor.gain),
-    )
+    return fitted_sensor(est, _unpack(est, jnp.asarray(theta)))
 
 
 def _wrap(a):

@@ -147,30 +147,46 @@ class PushSystem(eqx.Module):
         return self.polygon.edge_normal[self.edge]
 
 
-def known_contact(system: PushSystem, contact: str | None, where: str, who: str) -> str:
-    """The contact mode an observer or estimator assumes (one of `OBSERVED_CONTACTS`).
+def known_contact(
+    system: PushSystem, contact: str | None, where: str, who: str, *, coulomb: bool = False
+) -> str:
+    """The contact mode an observer or estimator assumes (one of `OBSERVED_CONTACTS`,
+    or `"coulomb"` where `coulomb` allows it).
 
     `contact` if given; else from `system.contact_mu`: 0 is frictionless, inf is
-    rolling. A finite nonzero μ_c allows sliding, so the mode is not known; that, a
-    traced μ_c, or an unknown name raises `ValueError` naming `where` (e.g.
-    `"observer.contact"`); `who` names the model in the message.
+    rolling. A finite nonzero μ_c allows sliding, so the mode is not known: that is
+    `"coulomb"` (sliding and sticking) for a model that allows it, and an error
+    otherwise. That, a traced μ_c, an unknown name, or `"coulomb"` with μ_c = inf
+    raises `ValueError` naming `where` (e.g. `"observer.contact"`); `who` names the
+    model in the message.
     """
-    if contact is None:
+    contacts = (*OBSERVED_CONTACTS, "coulomb") if coulomb else OBSERVED_CONTACTS
+    mu_c = None  # only read where needed: a given mode works with any μ_c, even traced
+    if contact in (None, "coulomb"):
         try:
             mu_c = float(system.contact_mu)
         except jax.errors.ConcretizationTypeError:
-            raise InputError(
-                f"{where}: system.contact_mu is traced; pass contact='frictionless' or 'rolling'"
-            ) from None
+            pass
+    if contact is None:
+        if mu_c is None:
+            names = f"one of {contacts}" if coulomb else "'frictionless' or 'rolling'"
+            raise InputError(f"{where}: system.contact_mu is traced; pass contact={names}")
         if mu_c == 0.0:
             contact = "frictionless"
         elif math.isinf(mu_c):
             contact = "rolling"
+        elif coulomb:
+            contact = "coulomb"
         else:
             raise InputError(
                 f"{where}: contact friction {mu_c} allows sliding; {who} needs a known "
                 "mode, pass contact='frictionless' or 'rolling'"
             )
-    if contact not in OBSERVED_CONTACTS:
-        raise InputError(f"{where}: must be one of {OBSERVED_CONTACTS}, got {contact!r}")
+    if contact not in contacts:
+        raise InputError(f"{where}: must be one of {contacts}, got {contact!r}")
+    if contact == "coulomb" and mu_c is not None and math.isinf(mu_c):
+        raise InputError(
+            f"{where}: 'coulomb' needs a finite contact friction; system.contact_mu is inf "
+            "(rolling only: use contact='rolling')"
+        )
     return contact
