@@ -17,18 +17,32 @@ Hypothesis profiles (tests set `max_examples` and `deadline` themselves):
 
 `HYPOTHESIS_PROFILE=ci` (or `dev`) overrides the choice. Both print the
 `@reproduce_failure` blob of a failing example.
+
+After each test module, `_release_compiled_programs` empties JAX's in-memory caches
+(`jax.clear_caches`): a worker that runs many modules otherwise keeps every program it
+ever compiled, and CI once aborted inside XLA's compiler after 70 minutes of that. A
+module's own programs stay cached while it runs.
 """
 
+import gc
 import os
 
 import jax
 import numpy as np
+import pytest
 from hypothesis import assume, settings
 from hypothesis import strategies as st
 
 import pushjax
 
 assert jax.config.jax_enable_x64
+
+
+@pytest.fixture(scope="module", autouse=True)
+def _release_compiled_programs():
+    yield
+    jax.clear_caches()
+    gc.collect()
 
 # Both from Hypothesis' "default": its own "ci" profile, loaded when it detects CI,
 # would otherwise be the parent of "dev" there.
