@@ -2,8 +2,8 @@
 
 The same equations as `pushjax/_dynamics.py` (the 4-state `(s, u, omega, v_T)` in the
 frictionless and rolling modes), support friction by a NumPy port of
-`pushjax/_friction.py` (exact closed form near the polygon, the same collapsed
-Gauss-Legendre fan rule beyond `FAR_FIELD_RATIO` circumradii), integrated with
+`pushjax/_friction.py` (exact closed form near the polygon, the same expansion in the
+polygon's complex moments beyond `FAR_FIELD_RATIO` circumradii), integrated with
 `scipy.integrate.solve_ivp`. Like `pushjax.simulate`, each push is integrated segment
 by segment between the jumps of the finger acceleration, and the terminal events are
 the contact reaching an end of the edge and separation (`f_n` crossing 0 downwards),
@@ -11,7 +11,7 @@ located by `solve_ivp`'s event root finder. At each segment start a negative `f_
 under the new acceleration is a separation at that instant.
 
 It is written the way one would write it in NumPy: scalars in Python floats, the
-friction integrals vectorised over edges or quadrature nodes, and only the friction
+friction integrals vectorised over edges or expansion terms, and only the friction
 branch that applies evaluated. Only the modes the benchmark needs are ported:
 frictionless (`contact_mu = 0`) and rolling-only (`contact_mu = inf`).
 """
@@ -25,7 +25,7 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 import pushjax
-from pushjax._model._friction import _GAUSS_ORDER, FAR_FIELD_RATIO
+from pushjax._model._friction import _COEFFICIENTS, FAR_FIELD_RATIO
 
 __all__ = ["NumpyPushModel", "ReferenceResult", "dense_u"]
 
@@ -34,21 +34,6 @@ COMPLETED = int(pushjax.Outcome.COMPLETED)
 LEFT_EDGE = int(pushjax.Outcome.LEFT_EDGE)
 SEPARATED = int(pushjax.Outcome.SEPARATED)
 SOLVER_FAILED = int(pushjax.Outcome.SOLVER_FAILED)
-
-
-def _gauss_fan_rule(ccw: np.ndarray, order: int) -> tuple[np.ndarray, np.ndarray]:
-    """Nodes and signed weights of the collapsed Gauss rule on the centroid fan."""
-    xg, wg = np.polynomial.legendre.leggauss(order)
-    xg, wg = 0.5 * (xg + 1.0), 0.5 * wg
-    x, y = np.meshgrid(xg, xg, indexing="ij")
-    w = (np.outer(wg, wg) * x).ravel()
-    x, y = x.ravel(), y.ravel()
-    a, b = ccw, np.roll(ccw, -1, axis=0)
-    pts = x[None, :, None] * (
-        (1 - y)[None, :, None] * a[:, None, :] + y[None, :, None] * b[:, None, :]
-    )
-    cross = a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]
-    return pts.reshape(-1, 2), (w[None, :] * cross[:, None]).reshape(-1)
 
 
 @dataclass
@@ -88,7 +73,11 @@ class NumpyPushModel:
         self.tau_b0 = np.sum(self.ccw_next * self.edge_t, axis=1)
         cross = self.ccw[:, 0] * self.ccw_next[:, 1] - self.ccw[:, 1] * self.ccw_next[:, 0]
         self.h0 = cross / self.edge_len
-        self.nodes, self.weights = _gauss_fan_rule(self.ccw, _GAUSS_ORDER)
+        m = np.asarray(poly.complex_moments[0]) + 1j * np.asarray(poly.complex_moments[1])
+        n_terms = _COEFFICIENTS.shape[0]
+        self.far_lin = _COEFFICIENTS * m[:, :n_terms]  # a_k b_l m_kl
+        self.far_ang = _COEFFICIENTS * m[:, 1:]  # a_k b_l m_k,l+1
+        self.far_k = np.arange(n_terms)
         self.area = float(poly.area)
         self.circumradius = float(poly.circumradius)
         self.scale = -float(system.support_mu) * float(system.gravity) / self.area
@@ -135,12 +124,17 @@ class NumpyPushModel:
         sgn = 1.0 if omega > 0 else -1.0
         return sgn * -gy, sgn * gx, sgn * (hh + cx * gx + cy * gy)
 
-    def _quadrature(self, vx, vy, omega):
-        q, w = self.nodes, self.weights
-        qx, qy = vx - omega * q[:, 1], vy + omega * q[:, 0]
-        inv = 1.0 / np.sqrt(qx * qx + qy * qy)
-        hx, hy = qx * inv, qy * inv
-        return w @ hx, w @ hy, w @ (q[:, 0] * hy - q[:, 1] * hx)
+    def _far_field(self, vx, vy, omega):
+        """The moment expansion (pushjax's `_integrals_far_field`): with `P = iωR/V`,
+        `∫v̂ = A V̂ pᵀ M p̄` and `∫q×v̂ = Im(A R V̂ pᵀ M' p̄)`, `p = (P^k)`."""
+        speed2 = vx * vx + vy * vy
+        v_hat = complex(vx, vy) / math.sqrt(speed2)
+        p = 1j * omega * self.circumradius * complex(vx, -vy) / speed2
+        powers = p**self.far_k
+        conj = np.conj(powers)
+        lin = self.area * v_hat * (powers @ self.far_lin @ conj)
+        ang = (self.area * self.circumradius * v_hat * (powers @ self.far_ang @ conj)).imag
+        return lin.real, lin.imag, ang
 
     def support_friction(self, vx, vy, omega):
         """Force `(Fx, Fy)` and torque per unit mass, body frame (as pushjax's)."""
@@ -148,7 +142,7 @@ class NumpyPushModel:
         if speed2 == 0.0 and omega == 0.0:
             return 0.0, 0.0, 0.0
         if speed2 > (FAR_FIELD_RATIO * self.circumradius * omega) ** 2:
-            lx, ly, ang = self._quadrature(vx, vy, omega)
+            lx, ly, ang = self._far_field(vx, vy, omega)
         else:
             lx, ly, ang = self._closed(vx, vy, omega)
         return self.scale * lx, self.scale * ly, self.scale * ang

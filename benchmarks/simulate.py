@@ -335,6 +335,20 @@ def _best_time(fn, *a, repeats=3) -> tuple[float, float]:
     return best
 
 
+def _previous_far_field(poly, velocity, omega):
+    """The far field of pushjax before the moment expansion: the collapsed fan Gauss rule
+    (order 8: 64 nodes per edge, 448 on this 7-gon), one rsqrt per node."""
+    from pushjax._model import _friction
+
+    q, w = _friction._gauss_fan_rule(poly.ccw_vertices, _friction._GAUSS_ORDER)
+    qx, qy = q[:, 0], q[:, 1]
+    ax = velocity[0] - omega * qy
+    ay = velocity[1] + omega * qx
+    inv = jax.lax.rsqrt(ax * ax + ay * ay)
+    hx, hy = ax * inv, ay * inv
+    return jnp.stack([jnp.dot(w, hx), jnp.dot(w, hy)]), jnp.dot(w, qx * hy - qy * hx)
+
+
 def _friction_costs(system, n):
     """Cost per evaluation of support friction and its parts, batched over n velocities."""
     from pushjax._model import _friction
@@ -360,7 +374,10 @@ def _friction_costs(system, n):
     parts = {
         "support_friction": lambda v, w: pushjax.support_friction(poly, v, w, SUPPORT_MU),
         "closed form only": lambda v, w: _friction._integrals_closed(poly, v, w),
-        "far-field quadrature only": lambda v, w: _friction._integrals_quadrature(poly, v, w),
+        "far-field expansion only": lambda v, w: _friction._integrals_far_field(poly, v, w),
+        "far-field quadrature only (previous version)": lambda v, w: _previous_far_field(
+            poly, v, w
+        ),
     }
     return {k: 1e6 * _best_time(looped(f), v, w)[1] / (repeat * n) for k, f in parts.items()}
 

@@ -44,6 +44,7 @@ def _release_compiled_programs():
     jax.clear_caches()
     gc.collect()
 
+
 # Both from Hypothesis' "default": its own "ci" profile, loaded when it detects CI,
 # would otherwise be the parent of "dev" there.
 _DEFAULT = settings.get_profile("default")

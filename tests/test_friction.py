@@ -561,3 +561,65 @@ def test_vmap_and_jit_equal_a_loop(heptagon_friction):
     # A batch of Jacobians is finite everywhere, at rest and ω = 0 included.
     jac = jax.jit(jax.vmap(jax.jacfwd(one, argnums=(0, 1))))(jnp.asarray(vel), jnp.asarray(omega))
     assert all(np.all(np.isfinite(np.asarray(j))) for j in jax.tree.leaves(jac))
+
+
+# --- The far-field expansion in complex moments ---------------------------------------
+
+
+def test_complex_moments_exactly_in_rational_arithmetic():
+    """`Polygon.complex_moments` of the L-shape (non-convex) against exact rational
+    integration over its two rectangles: `(x' + i y')^k (x' - i y')^l`, `x' = x - c_x`,
+    expanded binomially into monomials `x'^a y'^b`, each integrated in closed form."""
+    from fractions import Fraction
+    from math import comb
+
+    from pushjax._model._geometry import MOMENT_ORDER
+
+    poly = pushjax.Polygon(L_SHAPE)
+    cx, cy = Fraction(19, 14), Fraction(19, 14)  # the L-shape's centroid, area 7
+    np.testing.assert_allclose(np.asarray(poly.origin), [float(cx), float(cy)], atol=1e-14)
+    rectangles = [(0, 4, 0, 1), (0, 1, 1, 4)]
+
+    def power_integral(lo, hi, c, a):
+        return ((hi - c) ** (a + 1) - (lo - c) ** (a + 1)) / (a + 1)
+
+    def moment(k, j_max):  # ∫ z^k z̄^j_max dA as (re, im), exact
+        re, im = Fraction(0), Fraction(0)
+        for i in range(k + 1):  # z^k = Σ C(k,i) x'^(k-i) (i y')^i
+            for j in range(j_max + 1):  # z̄^m = Σ C(m,j) x'^(m-j) (-i y')^j
+                unit = [1, 1j, -1, -1j][(i + 3 * j) % 4]  # i^i (-i)^j
+                area = sum(
+                    power_integral(x0, x1, cx, k + j_max - i - j)
+                    * power_integral(y0, y1, cy, i + j)
+                    for x0, x1, y0, y1 in rectangles
+                )
+                term = comb(k, i) * comb(j_max, j) * area
+                re, im = re + int(unit.real) * term, im + int(unit.imag) * term
+        return re, im
+
+    radius = float(poly.circumradius)
+    moments = np.asarray(poly.complex_moments)
+    for k in range(MOMENT_ORDER + 1):
+        for m in range(MOMENT_ORDER + 2):
+            re, im = moment(k, m)
+            exact = complex(float(re / 7), float(im / 7)) / radius ** (k + m)
+            got = moments[0, k, m] + 1j * moments[1, k, m]
+            assert abs(got - exact) <= 1e-13, (k, m, got, exact)
+
+
+@settings(max_examples=25, deadline=None)
+@given(star_polygons(), st.floats(0, 2 * np.pi), st.floats(-1.0, 1.0))
+def test_far_field_expansion_to_round_off_up_to_the_switch(case, direction, fraction):
+    """`|ω| R/|v|` up to `1/FAR_FIELD_RATIO` (the switch, where the series converges
+    slowest): the expansion alone against the 48×48 Gauss rule, to 1e-13 of the scale."""
+    from pushjax._model._friction import _integrals_far_field
+
+    v, centre, poly = case
+    radius, area = float(poly.circumradius), float(poly.area)
+    vel = 3.0 * np.array([np.cos(direction), np.sin(direction)])
+    omega = fraction * 3.0 / (FAR_FIELD_RATIO * radius)
+    origin = np.asarray(poly.origin)
+    lin_ref, ang_ref = _ref_smooth(v - origin, centre - origin, vel, omega)
+    lin, ang = _integrals_far_field(poly, jnp.asarray(vel), jnp.asarray(omega))
+    np.testing.assert_allclose(np.asarray(lin), lin_ref, rtol=0, atol=1e-13 * area)
+    assert abs(float(ang) - ang_ref) <= 1e-13 * area * radius

@@ -17,15 +17,33 @@ Three forms are used, each where it is accurate to float64 round-off:
    $\int q\times\hat v\,dA = \operatorname{sign}(\omega)\,(H(c) + c\cdot G(c))$ with
    $G(c) = \int (q-c)/|q-c|\,dA$ and $H(c) = \int |q-c|\,dA$ evaluated exactly on a fan
    of signed triangles $(c, V_i, V_{i+1})$ (the Model page gives the edge terms).
-2. **Far field** ($|c| > K R$, $R$ the circumradius). There $H + c\cdot G$ cancels
-   catastrophically (relative error $\sim 10^{-16}(|c|/R)^2$), but $\hat v_q$ is
-   analytic on the polygon, so a collapsed Gauss–Legendre rule on the centroid fan,
-   exact for polynomials of degree $2m-2$, converges like $(1/K)^{2m-1}$. With
-   $K = 10$, $m = 8$ both forms are accurate to ~1e-13 at the switch, so the switch is
-   invisible to `jax.grad`/`jax.jacfwd`.
-3. **Translation limit** ($\omega = 0$): the far-field rule evaluates it exactly,
-   $\int\hat v\,dA = A\,v/|v|$ and zero torque, with derivatives that are smooth across
-   $\omega = 0$ (no special case needed).
+2. **Far field** ($|c| > K R$, $R$ the circumradius, $K$ = `FAR_FIELD_RATIO`). There
+   $H + c\cdot G$ cancels catastrophically (relative error $\sim 10^{-16}(|c|/R)^2$),
+   but $\hat v_q$ has a convergent expansion in the polygon's complex moments. With
+   $z = q_x + i q_y$, $V = v_x + i v_y$ and $\zeta = i\omega z/V$ ($|\zeta| \le 1/K$
+   on the polygon), $v_q = V(1 + \zeta)$ and
+   $\hat v_q = \hat V\,(1+\zeta)^{1/2}(1+\bar\zeta)^{-1/2}
+   = \hat V\sum_{k,l}\binom{1/2}{k}\binom{-1/2}{l}\zeta^k\bar\zeta^l$, so with
+   $P = i\omega R/V$ and the stored moments
+   $m_{kl} = \frac1A\int (z/R)^k(\bar z/R)^l\,dA$ (`Polygon.complex_moments`),
+
+   $$\int\hat v_q\,dA = A\hat V\sum_{k+l\le N} a_k b_l P^k\bar P^l m_{kl},\qquad
+     \int q\times\hat v_q\,dA = \operatorname{Im}\Big(A R\hat V
+     \sum_{k+l\le N} a_k b_l P^k\bar P^l m_{k,l+1}\Big)$$
+
+   ($q\times w = \operatorname{Im}(\bar z w)$, $a_k = \binom{1/2}{k}$,
+   $b_l = \binom{-1/2}{l}$). The terms of total degree $n$ are bounded by $(n+1)|P|^n$
+   ($|a_k| \le 1/2$ for $k \ge 1$, $|b_l| \le 1$, $|m_{kl}| \le 1$), so $N$ =
+   `MOMENT_ORDER` = 12 leaves at most ~2e-12 at the switch ($|P| = 1/K = 0.1$);
+   measured on random polygons it is ~1e-15, as the moments decay too
+   (`tests/test_friction.py`), and the closed form there is accurate to ~1e-14: the switch is
+   invisible to `jax.grad`/`jax.jacfwd`. The expansion is a polynomial in $P$, $\bar P$
+   and $\hat V$, smooth wherever $v \ne 0$, and costs ~500 complex multiplications
+   where the fan Gauss rule it replaces (exact to degree 14, 64 nodes per edge)
+   took a reciprocal square root per node.
+3. **Translation limit** ($\omega = 0$): $P = 0$ leaves the $k = l = 0$ term,
+   $\int\hat v\,dA = A\,v/|v|$, and zero torque ($m_{01} = 0$ about the centroid),
+   with derivatives that are smooth across $\omega = 0$ (no special case needed).
 
 **At rest** ($v = 0$ and $\omega = 0$) Coulomb friction is set-valued. pushjax
 returns zero force and zero torque there, with zero derivatives: the object is not
@@ -59,14 +77,29 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._types import Array, ScalarLike
-from ._geometry import Polygon
+from ._geometry import MOMENT_ORDER, Polygon
 
 __all__ = ["support_friction", "FAR_FIELD_RATIO"]
 
-#: Switch to the far-field rule when the instantaneous centre is farther than this
-#: many circumradii from the centroid.
+#: Switch to the far-field expansion when the instantaneous centre is farther than
+#: this many circumradii from the centroid.
 FAR_FIELD_RATIO = 10.0
+#: Order of the fan Gauss rule of the far-field *jet* (`pushjax._model._friction_jet`).
 _GAUSS_ORDER = 8
+
+
+def _expansion_coefficients(order: int) -> np.ndarray:
+    """`a_k b_l = C(1/2, k) C(-1/2, l)` for `k + l <= order`, zero beyond: `(order+1,)*2`."""
+    a = np.ones(order + 1)
+    b = np.ones(order + 1)
+    for k in range(1, order + 1):
+        a[k] = a[k - 1] * (0.5 - (k - 1)) / k
+        b[k] = b[k - 1] * (-0.5 - (k - 1)) / k
+    k = np.arange(order + 1)
+    return np.where(k[:, None] + k[None, :] <= order, np.outer(a, b), 0.0)
+
+
+_COEFFICIENTS = _expansion_coefficients(MOMENT_ORDER)
 
 
 def _rot90(v):
@@ -147,21 +180,52 @@ def _integrals_closed(polygon: Polygon, velocity: Array, omega: Array):
     return sgn * _rot90(g), sgn * (h + jnp.dot(c, g))
 
 
-def _integrals_quadrature(polygon: Polygon, velocity: Array, omega: Array):
-    """`(∫v̂ dA, ∫q×v̂ dA)` by the fan Gauss rule; needs `v_q != 0` on the polygon."""
-    q, w = _gauss_fan_rule(polygon.ccw_vertices, _GAUSS_ORDER)
-    # Components kept apart and one rsqrt per node: this is the hot loop of a batched
-    # simulation, and XLA:CPU vectorises it far better than norms over (m, 2) arrays.
-    qx, qy = q[:, 0], q[:, 1]
-    ax = velocity[0] - omega * qy
-    ay = velocity[1] + omega * qx
-    inv = jax.lax.rsqrt(ax * ax + ay * ay)
-    hx, hy = ax * inv, ay * inv
-    return jnp.stack([jnp.dot(w, hx), jnp.dot(w, hy)]), jnp.dot(w, qx * hy - qy * hx)
+def _far_field_matrix(polygon: Polygon) -> Array:
+    """`(52, 26)` real form of the two `(13, 13)` complex matrices `a_k b_l m_kl` and
+    `a_k b_l m_{k,l+1}`: rows `[Re w, Im w]` of each `w = M p̄`, from `[Re p, Im p]`."""
+    m = polygon.complex_moments
+    n = MOMENT_ORDER + 1
+    blocks = []
+    for cols in (slice(0, n), slice(1, n + 1)):
+        mr, mi = _COEFFICIENTS * m[0][:, cols], _COEFFICIENTS * m[1][:, cols]
+        # M p̄ = (Mr + i Mi)(pr - i pi) = (Mr pr + Mi pi) + i (Mi pr - Mr pi).
+        blocks.append(jnp.block([[mr, mi], [mi, -mr]]))
+    return jnp.concatenate(blocks, axis=0)
+
+
+def _integrals_far_field(polygon: Polygon, velocity: Array, omega: Array):
+    """`(∫v̂ dA, ∫q×v̂ dA)` by the moment expansion (module docstring); needs `v != 0`
+    and `|ω| R < |v|` (converges like `(|ω| R/|v|)^N`).
+
+    In real arithmetic: the powers `p = (P^k)` by repeated multiplication, then both
+    quadratic forms `pᵀ M p̄` from one real matrix-vector product (a matrix-matrix
+    product under `vmap`, which XLA:CPU runs at near its FLOP peak).
+    """
+    vx, vy = velocity[0], velocity[1]
+    speed2 = vx * vx + vy * vy
+    inv = jax.lax.rsqrt(speed2)
+    # P = iωR/V = iωR V̄/|V|² = (ωR/|V|²)(vy + i vx).
+    k = omega * polygon.circumradius / speed2
+    pr1, pi1 = k * vy, k * vx
+    pr, pi = [jnp.ones_like(pr1)], [jnp.zeros_like(pr1)]
+    for _ in range(MOMENT_ORDER):
+        pr.append(pr[-1] * pr1 - pi[-1] * pi1)
+        pi.append(pr[-2] * pi1 + pi[-1] * pr1)
+    pr, pi = jnp.stack(pr), jnp.stack(pi)
+    n = MOMENT_ORDER + 1
+    w = _far_field_matrix(polygon) @ jnp.concatenate([pr, pi])
+    # S = p · w, for w of each matrix.
+    s_lin = (pr @ w[:n] - pi @ w[n : 2 * n], pr @ w[n : 2 * n] + pi @ w[:n])
+    s_ang = (pr @ w[2 * n : 3 * n] - pi @ w[3 * n :], pr @ w[3 * n :] + pi @ w[2 * n : 3 * n])
+    hx, hy = vx * inv, vy * inv  # V̂
+    area = polygon.area
+    lin = area * jnp.stack([hx * s_lin[0] - hy * s_lin[1], hx * s_lin[1] + hy * s_lin[0]])
+    ang = area * polygon.circumradius * (hx * s_ang[1] + hy * s_ang[0])
+    return lin, ang
 
 
 def _uniform_support_friction(polygon: Polygon, velocity: Array, omega: Array, mu, gravity):
-    """The uniform-pressure law (β = 0): closed form near, quadrature far, zero at rest."""
+    """The uniform-pressure law (β = 0): closed form near, expansion far, zero at rest."""
     velocity = jnp.asarray(velocity, dtype=float)
     omega = jnp.asarray(omega, dtype=float)
     radius = polygon.circumradius
@@ -173,11 +237,11 @@ def _uniform_support_friction(polygon: Polygon, velocity: Array, omega: Array, m
     # Closed form divides by omega (NaN at omega = 0): give it a centre at the centroid.
     v_near = jnp.where(far | at_rest, 0.0, velocity)
     w_near = jnp.where(far | at_rest, 1.0, omega)
-    # Quadrature normalises v_q, which may vanish inside the polygon: give it a translation.
+    # The expansion divides by |v| and converges for |ω| R < |v|: give it a translation.
     v_far = jnp.where(far, velocity, jnp.array([1.0, 0.0]))
     w_far = jnp.where(far, omega, 0.0)
     lin_c, ang_c = _integrals_closed(polygon, v_near, w_near)
-    lin_q, ang_q = _integrals_quadrature(polygon, v_far, w_far)
+    lin_q, ang_q = _integrals_far_field(polygon, v_far, w_far)
     lin = jnp.where(far, lin_q, lin_c)
     ang = jnp.where(far, ang_q, ang_c)
     scale = -mu * gravity / polygon.area
@@ -235,8 +299,8 @@ def support_friction(
     vertex with $v_i = 0$ (rotation about it) contributes zero, see the module docstring.
 
     Exact closed form when the instantaneous centre $c = Jv/\omega$ is within
-    `FAR_FIELD_RATIO` circumradii of the centroid, a high-order fan quadrature of the
-    (then analytic) integrand beyond, which includes the translation limit
+    `FAR_FIELD_RATIO` circumradii of the centroid, an expansion in the polygon's
+    complex moments beyond (to ~1e-14), which includes the translation limit
     $\omega = 0$. Zero at rest ($v = 0$, $\omega = 0$), see the module docstring.
     Pure and single-sample: `jax.vmap` it over velocities.
     """

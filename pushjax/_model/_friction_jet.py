@@ -4,9 +4,10 @@ The GHO observer needs $\partial\Phi/\partial x$, where $\Phi$ stacks Lie deriva
 of the vector field up to order $n - 1$. Support friction enters the field through
 $z = (v_T, v_n, \omega)$ only, so $\partial\Phi/\partial x$ needs derivatives of
 friction up to order $n - 2$ (two for frictionless contact, one for rolling). Nested
-forward differentiation of `pushjax.support_friction` itself is exact but costly: its
-far-field branch is a 448-node quadrature, and order-4 nesting through it makes both
-the program (XLA compile time) and its run time large. Here, instead, friction is
+forward differentiation of `pushjax.support_friction` itself is exact but costly:
+order-4 nesting through its closed form (an `asinh` per edge end) and its far-field
+expansion (a 91-term polynomial) makes both the program (XLA compile time) and its run
+time large. Here, instead, friction is
 expanded once per evaluation point $z_0$,
 
 $$\hat\Gamma(z) = \Gamma(z_0) + D\Gamma(z_0)\,\delta + \tfrac12 D^2\Gamma(z_0)[\delta, \delta],
@@ -23,8 +24,12 @@ rotated into the contact frame by the linear maps of `pushjax.contact_friction`)
 - near field (instantaneous centre within `FAR_FIELD_RATIO` circumradii): forward
   differentiation of the exact closed forms $G(c)$, $H(c)$ in the centre $c$, then the
   chain rule through $c = Jv/\omega$ (see `_closed_jet`);
-- far field: the same fan Gauss rule as `support_friction`, differentiated by hand
-  node by node (friction is the gradient of $\int|v_q|\,dA$, see `_far_jet`);
+- far field: a fan Gauss rule exact to degree 14 (64 nodes per edge),
+  differentiated by hand node by node (friction is the gradient of
+  $\int|v_q|\,dA$, see `_far_jet`). It is a different evaluation of the same
+  integrals as `support_friction`'s moment expansion; the two agree to ~1e-15
+  relative (`tests/test_friction_jet.py`), so "exact" below means to that level
+  there;
 - at rest: zero, as `support_friction` (zero value and derivatives);
 - the point supports of a support pressure $\beta > 0$ (`PushSystem.support_pressure`):
   the same per-node formulas as the far field, with the vertices as nodes and unit

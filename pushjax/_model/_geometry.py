@@ -28,6 +28,11 @@ from .._types import Array
 
 __all__ = ["Finger", "Polygon", "world_vertices"]
 
+#: Highest total degree `k + l` of the complex moments a `Polygon` stores for the
+#: far-field expansion of support friction (`pushjax._model._friction`); `l` runs one
+#: further, to `MOMENT_ORDER + 1`, for the torque.
+MOMENT_ORDER = 12
+
 
 def _rot90(v: np.ndarray) -> np.ndarray:
     """`J v`, the +90° rotation, for arrays of shape (..., 2)."""
@@ -65,6 +70,32 @@ def _segments_intersect(p1, p2, q1, q2, tol: float) -> bool:
     if o4 == 0 and on_segment(q1, q2, p2):
         return True
     return False
+
+
+def _complex_moments(ccw: np.ndarray, radius: float, order: int) -> np.ndarray:
+    r"""Normalised complex moments $m_{kl} = \frac1A\int_B (z/R)^k(\bar z/R)^l\,dA$.
+
+    `ccw`: the counter-clockwise vertices relative to the centroid; `z = x + iy`;
+    `R = radius`. Returns `(2, order + 1, order + 2)`: the real and imaginary parts for
+    `k <= order`, `l <= order + 1`. Exact up to round-off: a collapsed Gauss–Legendre
+    rule on the centroid fan (`q = x((1-y)a + yb)`, Jacobian `x a×b`) with `order + 3`
+    points per axis is exact for these polynomials (degree `<= 2 order + 2` in `x`,
+    counting the Jacobian, and `<= 2 order + 1` in `y`), and signed triangle weights
+    make it exact for non-convex polygons too.
+    """
+    xg, wg = np.polynomial.legendre.leggauss(order + 3)
+    xg, wg = 0.5 * (xg + 1.0), 0.5 * wg
+    x, y = np.meshgrid(xg, xg, indexing="ij")
+    w = (np.outer(wg, wg) * x).ravel()
+    x, y = x.ravel(), y.ravel()
+    a, b = ccw, np.roll(ccw, -1, axis=0)
+    pts = x[None, :, None] * ((1 - y)[None, :, None] * a[:, None] + y[None, :, None] * b[:, None])
+    wts = (w[None, :] * _cross(a, b)[:, None]).ravel()
+    z = (pts[..., 0] + 1j * pts[..., 1]).ravel() / radius
+    zk = z[:, None] ** np.arange(order + 1)
+    zl = np.conj(z)[:, None] ** np.arange(order + 2)
+    m = np.einsum("i,ik,il->kl", wts, zk, zl) / np.sum(wts)
+    return np.stack([m.real, m.imag])
 
 
 def validate_vertices(vertices, where: str = "vertices") -> np.ndarray:
@@ -144,6 +175,10 @@ class Polygon(eqx.Module):
     - `edge_tangent`, `edge_normal`: `(n, 2)`, `t_b` and `n_b` of edge `k` (module doc).
     - `edge_distance`: `(n,)`, `d` of each edge.
     - `edge_u_lo`, `edge_u_hi`: `(n,)`, the range of `u` on each edge.
+    - `complex_moments`: `(2, MOMENT_ORDER + 1, MOMENT_ORDER + 2)`, the real and
+      imaginary parts of $m_{kl} = \frac1A\int (z/R)^k(\bar z/R)^l\,dA$, $z = x + iy$
+      in the body frame and $R$ the circumradius (the far-field expansion of support
+      friction uses them).
     """
 
     vertices: Array
@@ -158,6 +193,7 @@ class Polygon(eqx.Module):
     edge_distance: Array
     edge_u_lo: Array
     edge_u_hi: Array
+    complex_moments: Array
 
     def __init__(self, vertices, *, where: str = "vertices"):
         v = validate_vertices(vertices, where)
@@ -203,6 +239,8 @@ class Polygon(eqx.Module):
         self.edge_distance = jnp.asarray(d)
         self.edge_u_lo = jnp.asarray(np.minimum(ua, ub))
         self.edge_u_hi = jnp.asarray(np.maximum(ua, ub))
+        radius = float(np.max(np.linalg.norm(vb, axis=1)))
+        self.complex_moments = jnp.asarray(_complex_moments(ccw, radius, MOMENT_ORDER))
 
     @property
     def num_edges(self) -> int:
