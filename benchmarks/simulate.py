@@ -25,7 +25,11 @@ For each code, the loosest tolerance on a grid whose `u` error is below
 `--target-error` is used for timing.
 
 Run `python benchmarks/simulate.py` (full sizes 1, 100, 10 000) or `--quick` for a
-smoke run; `--profile` adds measurements of what bounds pushjax's speed. Results go to
+smoke run; `--profile` adds measurements of what bounds pushjax's speed.
+`--previous REV` (a git revision of this repository, e.g. `HEAD~1`) also times that
+version of pushjax in the same run, on the same trials at the same tolerance, and
+prints the ratios: its `pushjax/` is exported (`git archive`) to a temporary
+directory and this script runs again there, in a subprocess, with `--time-only`. Results go to
 `--out` (default `benchmarks/results/`) as `simulate.json` and `simulate.txt`, and to a
 page of the documentation site, `docs/results/simulate.md`.
 """
@@ -50,7 +54,9 @@ import pushjax
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _results_page import table as md_table  # noqa: E402
 from _results_page import write_page  # noqa: E402
-from _scipy_reference import NumpyPushModel, dense_u  # noqa: E402
+
+# The SciPy port (`_scipy_reference`) is imported where it is used: a `--time-only` run
+# of a previous pushjax version must not need the current version's internals.
 
 VERTICES = [[0, 0], [6, 0], [7, 2.5], [5.5, 5], [2.5, 5.5], [-0.5, 4], [-1, 1.5]]
 EDGE = 0
@@ -165,6 +171,8 @@ def batched_simulate(system, push, *, rtol, atol, num_samples, max_steps):
 
 def u_error(ts, u, valid, end_time, ref):
     """`max |u - u_ref|` over the samples before both trajectories ended."""
+    from _scipy_reference import dense_u
+
     mask = valid & (ts <= min(end_time, ref.end_time))
     return float(np.max(np.abs(u[mask] - dense_u(ref, ts[mask])))) if mask.any() else 0.0
 
@@ -172,6 +180,8 @@ def u_error(ts, u, valid, end_time, ref):
 # ----------------------------------------------------------------------------- accuracy
 def match_accuracy(name, system, push, states, args):
     """Errors of both codes on a tolerance grid; pick each one's tolerance for timing."""
+    from _scipy_reference import NumpyPushModel
+
     ts = np.linspace(0.0, DURATION, ERROR_SAMPLES)
     model = NumpyPushModel(system, push)
     log(f"{name}: high-accuracy reference ({REFERENCE}) for {len(states)} check trials")
@@ -292,6 +302,8 @@ def time_pushjax(name, system, push, states, tol, args):
 
 
 def time_scipy(name, system, push, states, tol, method):
+    from _scipy_reference import NumpyPushModel
+
     model = NumpyPushModel(system, push)
     ts = np.linspace(0.0, DURATION, NUM_SAMPLES)
     wall = cpu = push_seconds = 0.0
@@ -320,6 +332,25 @@ def time_scipy(name, system, push, states, tol, method):
         "cpu_us_per_rhs_eval": 1e6 * cpu / float(np.sum(nfev)),
         "outcomes": {pushjax.Outcome(k).label: int(c) for k, c in enumerate(np.bincount(outcomes))},
     }
+
+
+def time_previous(rev, name, tol, sizes, args):
+    """`time_pushjax` of pushjax at git revision `rev` (`_previous.run_previous`): the
+    same trials (seed and draw), tolerance, sizes and repeats, in a subprocess."""
+    from _previous import run_previous
+
+    flags = [
+        "--time-only",
+        f"--tolerance={tol!r}",
+        f"--contacts={name}",
+        f"--sizes={','.join(map(str, sizes))}",
+        f"--repeats={args.repeats}",
+        f"--max-steps={args.max_steps}",
+        f"--seed={args.seed}",
+        f"--scipy-trials={args.scipy_trials}",
+    ]
+    run = run_previous(rev, __file__, flags, "simulate.json")
+    return {**run, "runs": run.pop("report")["contacts"][name]["pushjax"]}
 
 
 # ----------------------------------------------------------------------------- profile
@@ -521,6 +552,19 @@ def table(results) -> str:
                 f"{r['throughput'] / best['throughput']:>8.1f} "
                 f"{r['throughput_cpu'] / best['throughput_cpu']:>7.1f}  {outcomes}"
             )
+        prev = res.get("previous")
+        if prev:
+            lines.append(
+                f"  previous version {prev['revision']} ({prev['commit'][:10]}), same trials "
+                "and tolerance:"
+            )
+            for r, p in zip(res["pushjax"], prev["runs"], strict=True):
+                lines.append(
+                    f"  {p['N']:>6} compile {p['compile_s']:.1f} s, {p['throughput']:.1f} "
+                    f"push-s/s wall, {p['throughput_cpu']:.1f} per CPU-s; now "
+                    f"{r['throughput'] / p['throughput']:.2f}x (wall), "
+                    f"{r['throughput_cpu'] / p['throughput_cpu']:.2f}x (CPU)"
+                )
     lines += [
         "push-s/s: simulated push-seconds (each trial up to its end_time) per wall-second;",
         "/CPU-s: per CPU-second of this process (all threads), less sensitive to other load.",
@@ -553,6 +597,12 @@ def main(argv=None):
     parser.add_argument("--profile", action="store_true", help="measure what bounds pushjax")
     parser.add_argument("--profile-n", type=int, default=1000, help="batch size to profile")
     parser.add_argument("--profile-contacts", default="frictionless")
+    parser.add_argument(
+        "--previous", metavar="REV", help="also time pushjax at this git revision (e.g. HEAD~1)"
+    )
+    # Internal, for --previous: time pushjax only, at this tolerance.
+    parser.add_argument("--time-only", action="store_true", help=argparse.SUPPRESS)
+    parser.add_argument("--tolerance", type=float, help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     sizes = [int(s) for s in args.sizes.split(",")]
     if args.quick:
@@ -585,10 +635,22 @@ def main(argv=None):
             "pushjax": pushjax.__file__,
             "pushjax_source": _source_version(),
         },
+        "pushjax_file": pushjax.__file__,
         "contacts": {},
     }
     log(f"devices: {len(jax.devices())} x {jax.devices()[0].device_kind} ({jax.default_backend()})")
     log(f"sizes {sizes}, SciPy on {args.scipy_trials} trials, target |du| {args.target_error}")
+    if args.time_only:
+        for name in args.contacts.split(","):
+            system, push = make_scene(CONTACTS[name])
+            # The same draw as the main run (its size included), so the same trials.
+            count = max(max(sizes), args.scipy_trials)
+            states = draw_initial_states(system, push, count, args.seed)
+            tol = args.tolerance
+            runs = [time_pushjax(name, system, push, states[:n], tol, args) for n in sizes]
+            results["contacts"][name] = {"pushjax": runs}
+        (out_dir / "simulate.json").write_text(json.dumps(results, indent=1, default=float))
+        return
     for name in args.contacts.split(","):
         system, push = make_scene(CONTACTS[name])
         states = draw_initial_states(system, push, max(max(sizes), args.scipy_trials), args.seed)
@@ -616,6 +678,13 @@ def main(argv=None):
                 f"{r['throughput_cpu']:.1f} per CPU-s = "
                 f"{r['throughput_cpu'] / best['throughput_cpu']:.1f}x"
             )
+        if args.previous:
+            res["previous"] = time_previous(args.previous, name, tol, sizes, args)
+            for r, p in zip(res["pushjax"], res["previous"]["runs"], strict=True):
+                log(
+                    f"{name}: N={r['N']}: {r['throughput'] / p['throughput']:.2f}x the previous "
+                    f"version (wall), {r['throughput_cpu'] / p['throughput_cpu']:.2f}x (CPU)"
+                )
         if args.profile and name in args.profile_contacts.split(","):
             res["profile"] = profile(name, system, push, states[: args.profile_n], tol, args)
         results["contacts"][name] = res

@@ -16,6 +16,11 @@ Measures, in one run:
 - a profile of what bounds the run: steps per trial, and the cost of one observer
   right-hand side (friction jet, Lie derivatives) against one plant evaluation.
 
+With `--previous REV` (a git revision, e.g. `HEAD~1`), the same 180 trials also run
+on pushjax at that revision, in a subprocess (`_previous.py`), and the compile and
+after-compile times are printed side by side with their ratios; the outcome counts of
+both versions are compared.
+
 Ratios are printed and written to `DIR/bench_table1.json` and `.txt`, and as a page of
 the documentation site, `docs/results/table1.md`. The machine's load average is
 recorded too: timings on a shared machine are upper bounds.
@@ -39,11 +44,12 @@ import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
 import pushjax  # noqa: E402
-from pushjax import PAPER_HEPTAGON  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).parent))
-from _gho_reference import ReferenceModel, reference_trial  # noqa: E402
 from _results_page import table, write_page  # noqa: E402
+
+# The SciPy reference (`_gho_reference`) is imported where it is used, so that a
+# `--time-only` run of an earlier pushjax (`--previous`) needs none of its internals.
 
 PAPER_SECONDS_PER_SIMULATED_SECOND = {"rolling": 100.0, "frictionless": 600.0}
 
@@ -129,10 +135,12 @@ def _rhs_profile(n=512):
 
 def _reference(batches, results, count):
     """Run `count` trials per contact type in NumPy/SciPy; compare with pushjax."""
+    from _gho_reference import ReferenceModel, reference_trial
+
     out = {}
     for contact, (config, trials, idx) in batches.items():
         t0 = time.perf_counter()
-        model = ReferenceModel(PAPER_HEPTAGON, contact=contact)
+        model = ReferenceModel(pushjax.PAPER_HEPTAGON, contact=contact)
         setup = time.perf_counter() - t0
         runs = []
         step = max(1, trials.lam.shape[0] // count)
@@ -173,6 +181,10 @@ def main(argv=None):
     p.add_argument("--tighter", type=float, default=1e-9, help="rtol = atol of the check")
     p.add_argument("--skip-tolerance-check", action="store_true")
     p.add_argument("--out", default="results/bench_table1")
+    p.add_argument(
+        "--previous", metavar="REV", help="also run the 180 trials on pushjax at this revision"
+    )
+    p.add_argument("--time-only", action="store_true", help=argparse.SUPPRESS)  # for --previous
     args = p.parse_args(argv)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -180,6 +192,7 @@ def main(argv=None):
         "devices": [str(d) for d in jax.devices()],
         "cpu_count": os.cpu_count(),
         "load_average_start": os.getloadavg(),
+        "pushjax_file": pushjax.__file__,
     }
     print(
         f"devices: {len(jax.devices())} x {jax.devices()[0].device_kind} {report['devices']}, "
@@ -206,6 +219,29 @@ def main(argv=None):
         f"{t['wall_after_compile_s']:.1f} s; mean steps {t['mean_steps']}",
         flush=True,
     )
+    if args.time_only:
+        (out / "bench_table1.json").write_text(json.dumps(report, indent=2, default=float))
+        return
+    if args.previous:
+        from _previous import run_previous
+
+        run = run_previous(args.previous, __file__, ["--time-only"], "bench_table1.json")
+        p_t = run.pop("report")["table1"]
+        run.update(
+            compile_s=p_t["compile_s"],
+            wall_after_compile_s=p_t["wall_after_compile_s"],
+            compile_ratio=p_t["compile_s"] / t["compile_s"],
+            run_ratio=p_t["wall_after_compile_s"] / t["wall_after_compile_s"],
+            same_counts=p_t["counts"] == t["counts"],
+        )
+        report["previous"] = run
+        print(
+            f"previous version {args.previous} ({run['commit'][:10]}): compile "
+            f"{run['compile_s']:.1f} s, after compile {run['wall_after_compile_s']:.2f} s; "
+            f"now {run['compile_ratio']:.2f}x faster to compile, {run['run_ratio']:.2f}x "
+            f"faster to run; same outcome counts: {run['same_counts']}",
+            flush=True,
+        )
 
     # 2. Throughput at several sizes (mixed rows, N/6 per row).
     throughput = []
@@ -267,10 +303,18 @@ def main(argv=None):
         f"devices {report['devices']} (cpu_count {report['cpu_count']}), load average "
         f"{report['load_average_start']} -> {report['load_average_end']}",
         f"Table 1, 180 trials: compile {t['compile_s']:.1f} s, wall after compile "
-        f"{t['wall_after_compile_s']:.2f} s (targets 30 s, 5 s)",
+        f"{t['wall_after_compile_s']:.2f} s (targets 10 s, 1 s)",
         "throughput: "
         + ", ".join(f"{r['trials']} trials {r['trials_per_s']:.1f}/s" for r in throughput),
     ]
+    if "previous" in report:
+        r = report["previous"]
+        lines.append(
+            f"previous version {r['revision']} ({r['commit'][:10]}): "
+            f"compile {r['compile_s']:.1f} s, after compile {r['wall_after_compile_s']:.2f} s "
+            f"-> now {r['compile_ratio']:.2f}x "
+            f"(compile), {r['run_ratio']:.2f}x (run); same counts: {r['same_counts']}"
+        )
     for contact, r in ratios.items():
         lines.append(
             f"{contact}: pushjax {r['pushjax_s_per_simulated_s']:.3g} s per simulated s; "

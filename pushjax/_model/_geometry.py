@@ -146,7 +146,7 @@ def validate_vertices(vertices, where: str = "vertices") -> np.ndarray:
 
 
 class Polygon(eqx.Module):
-    """A simple polygon of uniform density and uniform support pressure.
+    r"""A simple polygon of uniform density and uniform support pressure.
 
     `Polygon(vertices)` accepts vertices in any frame and either orientation, and
     validates them once, outside `jit` (see `validate_vertices`). All stored fields
