@@ -197,21 +197,23 @@ def _integrals_far_field(polygon: Polygon, velocity: Array, omega: Array):
     """`(∫v̂ dA, ∫q×v̂ dA)` by the moment expansion (module docstring); needs `v != 0`
     and `|ω| R < |v|` (converges like `(|ω| R/|v|)^N`).
 
-    In real arithmetic: the powers `p = (P^k)` by repeated multiplication, then both
-    quadratic forms `pᵀ M p̄` from one real matrix-vector product (a matrix-matrix
-    product under `vmap`, which XLA:CPU runs at near its FLOP peak).
+    The powers `p = (P^k)` by doubling (`[1, P]`, then `[1..P^3]`, `[1..P^7]`, ...: a
+    few vector products, which XLA compiles in about half the time of twelve chained
+    scalar ones), then both quadratic forms `pᵀ M p̄` from one real matrix-vector
+    product (a matrix-matrix product under `vmap`).
     """
     vx, vy = velocity[0], velocity[1]
     speed2 = vx * vx + vy * vy
     inv = jax.lax.rsqrt(speed2)
     # P = iωR/V = iωR V̄/|V|² = (ωR/|V|²)(vy + i vx).
     k = omega * polygon.circumradius / speed2
-    pr1, pi1 = k * vy, k * vx
-    pr, pi = [jnp.ones_like(pr1)], [jnp.zeros_like(pr1)]
-    for _ in range(MOMENT_ORDER):
-        pr.append(pr[-1] * pr1 - pi[-1] * pi1)
-        pi.append(pr[-2] * pi1 + pi[-1] * pr1)
-    pr, pi = jnp.stack(pr), jnp.stack(pi)
+    p1 = k * vy + 1j * (k * vx)
+    powers, square = jnp.stack([jnp.ones_like(p1), p1]), p1
+    while powers.shape[0] < MOMENT_ORDER + 1:
+        square = square * square  # P^(2^j)
+        powers = jnp.concatenate([powers, powers * square])
+    powers = powers[: MOMENT_ORDER + 1]
+    pr, pi = jnp.real(powers), jnp.imag(powers)
     n = MOMENT_ORDER + 1
     w = _far_field_matrix(polygon) @ jnp.concatenate([pr, pi])
     # S = p · w, for w of each matrix.
