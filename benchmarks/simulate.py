@@ -640,11 +640,12 @@ def main(argv=None):
     }
     log(f"devices: {len(jax.devices())} x {jax.devices()[0].device_kind} ({jax.default_backend()})")
     log(f"sizes {sizes}, SciPy on {args.scipy_trials} trials, target |du| {args.target_error}")
+    # One draw for every use (a --time-only run of --previous makes the same one), so
+    # the same trials everywhere.
+    count = max(max(sizes), args.scipy_trials)
     if args.time_only:
         for name in args.contacts.split(","):
             system, push = make_scene(CONTACTS[name])
-            # The same draw as the main run (its size included), so the same trials.
-            count = max(max(sizes), args.scipy_trials)
             states = draw_initial_states(system, push, count, args.seed)
             tol = args.tolerance
             runs = [time_pushjax(name, system, push, states[:n], tol, args) for n in sizes]
@@ -653,7 +654,7 @@ def main(argv=None):
         return
     for name in args.contacts.split(","):
         system, push = make_scene(CONTACTS[name])
-        states = draw_initial_states(system, push, max(max(sizes), args.scipy_trials), args.seed)
+        states = draw_initial_states(system, push, count, args.seed)
         acc = match_accuracy(name, system, push, states[: args.check_trials], args)
         res = {"accuracy": acc, "scipy": {}, "pushjax": []}
         for method in args.scipy_methods:

@@ -202,6 +202,7 @@ def _integrals_far_field(polygon: Polygon, velocity: Array, omega: Array):
     scalar ones), then both quadratic forms `pᵀ M p̄` from one real matrix-vector
     product (a matrix-matrix product under `vmap`).
     """
+    n = MOMENT_ORDER + 1
     vx, vy = velocity[0], velocity[1]
     speed2 = vx * vx + vy * vy
     inv = jax.lax.rsqrt(speed2)
@@ -209,12 +210,11 @@ def _integrals_far_field(polygon: Polygon, velocity: Array, omega: Array):
     k = omega * polygon.circumradius / speed2
     p1 = k * vy + 1j * (k * vx)
     powers, square = jnp.stack([jnp.ones_like(p1), p1]), p1
-    while powers.shape[0] < MOMENT_ORDER + 1:
+    while powers.shape[0] < n:
         square = square * square  # P^(2^j)
         powers = jnp.concatenate([powers, powers * square])
-    powers = powers[: MOMENT_ORDER + 1]
+    powers = powers[:n]
     pr, pi = jnp.real(powers), jnp.imag(powers)
-    n = MOMENT_ORDER + 1
     w = _far_field_matrix(polygon) @ jnp.concatenate([pr, pi])
     # S = p · w, for w of each matrix.
     s_lin = (pr @ w[:n] - pi @ w[n : 2 * n], pr @ w[n : 2 * n] + pi @ w[:n])

@@ -232,15 +232,15 @@ class Polygon(eqx.Module):
         self.origin = jnp.asarray(centroid)
         self.area = jnp.asarray(area)
         self.radius_of_gyration = jnp.asarray(np.sqrt(izz / a_signed))
-        self.circumradius = jnp.asarray(np.max(np.linalg.norm(vb, axis=1)))
+        circumradius = float(np.max(np.linalg.norm(vb, axis=1)))
+        self.circumradius = jnp.asarray(circumradius)
         self.orientation = jnp.asarray(orient)
         self.edge_tangent = jnp.asarray(t_b)
         self.edge_normal = jnp.asarray(n_b)
         self.edge_distance = jnp.asarray(d)
         self.edge_u_lo = jnp.asarray(np.minimum(ua, ub))
         self.edge_u_hi = jnp.asarray(np.maximum(ua, ub))
-        radius = float(np.max(np.linalg.norm(vb, axis=1)))
-        self.complex_moments = jnp.asarray(_complex_moments(ccw, radius, MOMENT_ORDER))
+        self.complex_moments = jnp.asarray(_complex_moments(ccw, circumradius, MOMENT_ORDER))
 
     @property
     def num_edges(self) -> int:
