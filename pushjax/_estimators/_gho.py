@@ -296,7 +296,12 @@ def _map_and_jacobian(obs: GHOObserver, t, x):
     jet = _jet(obs, x, v_F)
     a_map = a_F if obs.map_inputs == "current" else jnp.zeros_like(a_F)
     phi = lie_derivatives(lambda y: y[0], lambda y: _field(obs, y, v_F, a_map, jet), obs.order - 1)
-    jac, value = jax.jacfwd(lambda y: (phi(y), phi(y)), has_aux=True)(x)
+
+    def with_value(y):
+        value = phi(y)  # traced once, returned as output and as aux
+        return value, value
+
+    jac, value = jax.jacfwd(with_value, has_aux=True)(x)
     return value, jac, _field(obs, x, v_F, a_F, jet)
 
 

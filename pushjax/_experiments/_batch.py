@@ -73,11 +73,18 @@ def _to_host(a: jax.Array) -> np.ndarray:
 
 
 @eqx.filter_jit
-def _run_step(fn, config, trials, mesh: Mesh):
-    """One block of trials on each device: `trials` is `devices × block` long."""
+def _run_step(fn, config, trials, mesh: Mesh, vectorize: bool):
+    """One block of trials on each device: `trials` is `devices × block` long.
+
+    `vectorize`: the block is `vmap`ped (every lane runs until the block's slowest
+    trial ends, and both sides of every value-dependent branch run) or, if False, run
+    trial after trial with `lax.map` (each trial takes its own steps and branches).
+    """
 
     def local(block):
-        return jax.vmap(lambda tr: fn(config, tr))(block)
+        if vectorize:
+            return jax.vmap(lambda tr: fn(config, tr))(block)
+        return jax.lax.map(lambda tr: fn(config, tr), block)
 
     # check_vma=False: diffrax initialises its loop carries from unsharded constants.
     return jax.shard_map(
@@ -90,6 +97,7 @@ def run_trials(
     trials: Trial,
     *,
     block: int | None = None,
+    vectorize: bool | None = None,
     progress: Callable[[int, int], None] | None = None,
 ) -> TrialResult:
     """Run a batch of trials (leading axis) of `config.estimator` and return the batched
@@ -115,8 +123,11 @@ def run_trials(
     mesh = _mesh()
     ndev = mesh.devices.size
     per_device = -(-total // ndev)
+    cpu = jax.default_backend() == "cpu"
+    if vectorize is None:
+        vectorize = not cpu
     if block is None:
-        block = 8 if jax.default_backend() == "cpu" else per_device
+        block = 8 if cpu else per_device
     block = max(1, min(int(block), per_device))
     steps = -(-per_device // block)
     padded = steps * block * ndev
@@ -137,7 +148,7 @@ def run_trials(
         step = jax.tree.map(lambda a, j=j: _to_devices(a[j], sharding), host)
         # Waiting for each step before the next (_to_host) costs the devices only the
         # host's copy of one step's results, and reports progress as the steps finish.
-        results = _run_step(estimator_trial, config, step, mesh)
+        results = _run_step(estimator_trial, config, step, mesh, vectorize)
         _meet(results)
         parts.append(jax.tree.map(_to_host, results))
         if progress is not None:

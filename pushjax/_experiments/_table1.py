@@ -203,7 +203,7 @@ def table1(
     - `rows`: the `Table1Row`s (default `PAPER_TABLE1`); `contacts` selects them by
       contact type.
     - `progress(label, done, total)`: called after each block of trials.
-    - `block`: trials vmapped together per device (`run_trials`).
+    - `block`: trials run together per device and call (`run_trials`).
     - `base`: the object, contact edge, finger and support friction (`table1_system`;
       default `TABLE1_HEPTAGON`).
     - `edge`: `"known"` (default) or `"auto"`: the MLE hypothesises every pushable

@@ -21,6 +21,7 @@ The trial's outcome follows the convergence rule of `pushjax.trial_result`.
 
 from __future__ import annotations
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 
@@ -98,6 +99,22 @@ def gho_trial(config: TrialConfig, trial: Trial) -> TrialResult:
     return estimator_trial(config, trial)
 
 
+@eqx.filter_jit
+def _joint_field(config: TrialConfig, obs: AbstractContinuousObserver, push, t, y) -> Array:
+    """The joint ODE's field: plant, observer, its diagnostics and the cone's excess.
+
+    Jitted on its own so that its trace is made once and reused: diffrax evaluates the
+    vector field in several traced places (initial step, first stage, the loop body,
+    which Equinox's while loop traces more than once), and each re-trace of the GHO
+    observer's nested derivatives costs seconds.
+    """
+    n = config.order
+    x, x_hat = y[:n], y[n : 2 * n]
+    dx, force = plant_field(config, push, t, x)
+    dx_hat, diagnostics = obs.observer_field(t, x_hat, x[0])
+    return jnp.concatenate([dx, dx_hat, diagnostics, cone_excess(config, force)[None]])
+
+
 def _joint_trial(config: TrialConfig, obs: AbstractContinuousObserver, trial: Trial) -> TrialResult:
     """Plant and continuous-time observer as one ODE, driven by the exact `s(t)`."""
     n = config.order
@@ -105,10 +122,7 @@ def _joint_trial(config: TrialConfig, obs: AbstractContinuousObserver, trial: Tr
     push = trial.push
 
     def rhs(t, y, args):
-        x, x_hat = y[:n], y[n : 2 * n]
-        dx, force = plant_field(config, push, t, x)
-        dx_hat, diagnostics = obs.observer_field(t, x_hat, x[0])
-        return jnp.concatenate([dx, dx_hat, diagnostics, cone_excess(config, force)[None]])
+        return _joint_field(config, obs, push, t, y)
 
     def own_stop(y):
         return obs.stop_condition(y[2 * n : 2 * n + m])

@@ -84,8 +84,6 @@ __all__ = ["support_friction", "FAR_FIELD_RATIO"]
 #: Switch to the far-field expansion when the instantaneous centre is farther than
 #: this many circumradii from the centroid.
 FAR_FIELD_RATIO = 10.0
-#: Order of the fan Gauss rule of the far-field *jet* (`pushjax._model._friction_jet`).
-_GAUSS_ORDER = 8
 
 
 def _expansion_coefficients(order: int) -> np.ndarray:
@@ -149,27 +147,6 @@ def _g_and_h(ccw_vertices: Array, c: Array) -> tuple[Array, Array]:
     hb, gb = bracket(b)
     ha, ga = bracket(a)
     return jnp.sum(gb - ga, axis=0), jnp.sum(hb - ha)
-
-
-def _gauss_fan_rule(ccw_vertices: Array, order: int) -> tuple[Array, Array]:
-    """Nodes `(m, 2)` and weights `(m,)` of a collapsed Gauss rule on the centroid fan.
-
-    Triangle `(0, A, B)` is the image of the unit square under
-    `q = x((1-y)A + yB)`, with Jacobian `x (A×B)`. Signed weights make the fan exact
-    for non-convex polygons too.
-    """
-    xg, wg = np.polynomial.legendre.leggauss(order)
-    xg, wg = 0.5 * (xg + 1.0), 0.5 * wg
-    x, y = np.meshgrid(xg, xg, indexing="ij")
-    w = np.outer(wg, wg) * x
-    x, y, w = (jnp.asarray(z.ravel()) for z in (x, y, w))
-    a = ccw_vertices
-    b = jnp.roll(ccw_vertices, -1, axis=0)
-    pts = x[None, :, None] * (
-        (1 - y)[None, :, None] * a[:, None, :] + y[None, :, None] * b[:, None, :]
-    )
-    wts = w[None, :] * _cross(a, b)[:, None]
-    return pts.reshape(-1, 2), wts.reshape(-1)
 
 
 def _integrals_closed(polygon: Polygon, velocity: Array, omega: Array):

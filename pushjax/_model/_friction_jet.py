@@ -24,16 +24,13 @@ rotated into the contact frame by the linear maps of `pushjax.contact_friction`)
 - near field (instantaneous centre within `FAR_FIELD_RATIO` circumradii): forward
   differentiation of the exact closed forms $G(c)$, $H(c)$ in the centre $c$, then the
   chain rule through $c = Jv/\omega$ (see `_closed_jet`);
-- far field: a fan Gauss rule exact to degree 14 (64 nodes per edge),
-  differentiated by hand node by node (friction is the gradient of
-  $\int|v_q|\,dA$, see `_far_jet`). It is a different evaluation of the same
-  integrals as `support_friction`'s moment expansion; the two agree to ~1e-15
-  relative (`tests/test_friction_jet.py`), so "exact" below means to that level
-  there;
+- far field: `support_friction`'s own moment expansion, whose derivatives in
+  $P = i\omega R/V$ are bilinear forms of the power vectors (see `_far_jet`), then the
+  chain rule through $P(v, \omega)$ and $\hat V(v)$;
 - at rest: zero, as `support_friction` (zero value and derivatives);
 - the point supports of a support pressure $\beta > 0$ (`PushSystem.support_pressure`):
-  the same per-node formulas as the far field, with the vertices as nodes and unit
-  weights (the vertex term is the gradient of $\sum_i |v_i|$); a vertex with
+  per-node formulas differentiated by hand (`_node_jet`), with the vertices as nodes
+  and unit weights (the vertex term is the gradient of $\sum_i |v_i|$); a vertex with
   $v_i = 0$ contributes zero, as in `support_friction`. The jet is exact wherever
   every $v_i \ne 0$ (there the vertex term is smooth).
 
@@ -51,8 +48,8 @@ import jax.numpy as jnp
 from jax import lax
 
 from .._types import Array
-from ._friction import _GAUSS_ORDER, FAR_FIELD_RATIO, _g_and_h, _gauss_fan_rule
-from ._geometry import Polygon
+from ._friction import _COEFFICIENTS, FAR_FIELD_RATIO, _g_and_h
+from ._geometry import MOMENT_ORDER, Polygon
 from ._system import PushSystem
 
 __all__ = ["FrictionJet", "friction_jet", "support_friction_jet"]
@@ -61,8 +58,12 @@ __all__ = ["FrictionJet", "friction_jet", "support_friction_jet"]
 def _value_jacobian_hessian(fn, x):
     """`fn(x)`, `∂fn/∂x` and `∂²fn/∂x²` in one nested forward pass."""
 
+    def with_value(x):
+        value = fn(x)  # traced once, returned as output and as aux
+        return value, value
+
     def with_jacobian(x):
-        jac, value = jax.jacfwd(lambda x: (fn(x), fn(x)), has_aux=True)(x)
+        jac, value = jax.jacfwd(with_value, has_aux=True)(x)
         return jac, (jac, value)
 
     hess, (jac, value) = jax.jacfwd(with_jacobian, has_aux=True)(x)
@@ -108,9 +109,86 @@ def _closed_jet(polygon: Polygon, velocity: Array, omega: Array):
 
 
 def _far_jet(polygon: Polygon, velocity: Array, omega: Array):
-    """Value, Jacobian, Hessian of the far-field quadrature (see `_node_jet`)."""
-    nodes, weights = _gauss_fan_rule(polygon.ccw_vertices, _GAUSS_ORDER)
-    return _node_jet(nodes, weights, velocity, omega)
+    r"""Value, Jacobian, Hessian of the far-field moment expansion (`support_friction`'s
+        own far field, `pushjax._friction._integrals_far_field`).
+
+        The expansion is $\int\hat v\,dA = A\,\hat V S_1(P)$ and
+        $\int q	imes\hat v\,dA = A R\,\operatorname{Im}(\hat V S_2(P))$ (complex notation,
+        $V = v_x + i v_y$, $P = i\omega R/V$), with $S_j = p^	op M_j\,ar p$,
+        $p = (P^k)_{k \le N}$. The derivatives of $S_j$ in $(P, ar P)$ to second order
+        are the bilinear forms $q_a^	op M_j\,ar q_b$, $a + b \le 2$, of
+        $q_0 = p$, $q_1 = (kP^{k-1})$, $q_2 = (k(k-1)P^{k-2})$: one small matrix product.
+        In real coordinates $P = a + ib$ ($\partial_a = \partial_P + \partial_{ar P}$,
+        $\partial_b = i(\partial_P - \partial_{ar P})$) they give $S_j$'s exact quadratic
+        model at $P_0$, and the chain rule through $P(v, \omega)$ and $\hat V(v)$ is taken
+        on that model by nested forward differentiation (as `_closed_jet` does through
+        $c$): exact to second order at the point. Smooth wherever $v
+    e 0$, $\omega = 0$
+        included.
+    """
+    n = MOMENT_ORDER + 1
+    radius = polygon.circumradius
+    y0 = jnp.concatenate([velocity, omega[None]])
+
+    def p_of(y):
+        k = y[2] * radius / (y[0] * y[0] + y[1] * y[1])
+        return k * y[1], k * y[0]  # P = a + ib = (ωR/|V|²)(v_y + i v_x)
+
+    a0, b0 = p_of(y0)
+    p1 = a0 + 1j * b0
+    powers, square = jnp.stack([jnp.ones_like(p1), p1]), p1
+    while powers.shape[0] < n:
+        square = square * square
+        powers = jnp.concatenate([powers, powers * square])
+    powers = powers[:n]
+    k = jnp.arange(n, dtype=float)
+    zero = jnp.zeros(1, powers.dtype)
+    first = k * jnp.concatenate([zero, powers[:-1]])
+    second = k * (k - 1.0) * jnp.concatenate([zero, zero, powers[:-2]])
+    q = jnp.stack([powers, first, second])  # (3, n)
+    moments = polygon.complex_moments[0] + 1j * polygon.complex_moments[1]
+    coeffs = jnp.asarray(_COEFFICIENTS)
+    forms = [
+        q @ (coeffs * moments[:, cols]) @ jnp.conj(q).T for cols in (slice(0, n), slice(1, n + 1))
+    ]
+
+    def model(form):
+        # S, ∂S/∂(a, b), ∂²S/∂(a, b)² from the (P, P̄) derivatives form[a, b].
+        s_p, s_q = form[1, 0], form[0, 1]
+        s_pp, s_pq, s_qq = form[2, 0], form[1, 1], form[0, 2]
+        grad = (s_p + s_q, 1j * (s_p - s_q))
+        hess = (s_pp + 2.0 * s_pq + s_qq, 1j * (s_pp - s_qq), -(s_pp - 2.0 * s_pq + s_qq))
+        values = jnp.stack([form[0, 0], *grad, *hess])
+        return jnp.real(values), jnp.imag(values)
+
+    lin_re, lin_im = model(forms[0])
+    ang_re, ang_im = model(forms[1])
+    area = polygon.area
+
+    def quadratic(c, da, db):
+        return (
+            c[0]
+            + c[1] * da
+            + c[2] * db
+            + 0.5 * (c[3] * da * da + 2.0 * c[4] * da * db + c[5] * db * db)
+        )
+
+    def integrals(y):
+        a, b = p_of(y)
+        da, db = a - a0, b - b0
+        inv = jax.lax.rsqrt(y[0] * y[0] + y[1] * y[1])
+        hx, hy = y[0] * inv, y[1] * inv  # V̂
+        lr, li = quadratic(lin_re, da, db), quadratic(lin_im, da, db)
+        ar, ai = quadratic(ang_re, da, db), quadratic(ang_im, da, db)
+        return jnp.stack(
+            [
+                area * (hx * lr - hy * li),
+                area * (hx * li + hy * lr),
+                area * radius * (hx * ai + hy * ar),
+            ]
+        )
+
+    return _value_jacobian_hessian(integrals, y0)
 
 
 def _node_jet(nodes: Array, weights: Array, velocity: Array, omega: Array):
