@@ -1,9 +1,12 @@
 """The friction jet against nested automatic differentiation of `contact_friction`.
 
 The jet's near-field branch differentiates the closed form in the instantaneous centre
-and chains through c = Jv/ω by hand; its far-field branch differentiates the quadrature
-node by node by hand. The reference is plain `jax.jacfwd` (twice) through
-`pushjax.contact_friction`, i.e. through `support_friction` as the plant uses it.
+and chains through c = Jv/ω by hand; its far-field branch takes the moment expansion's
+derivatives in P = iωR/V as bilinear forms of the power vectors and chains through
+P(v, ω) on their quadratic model. The reference is plain `jax.jacfwd` (twice) through
+`pushjax.contact_friction`, i.e. through `support_friction` as the plant uses it; the
+far branch is also checked against a dense fan Gauss rule differentiated node by node
+(the dissipation's per-node derivatives), which shares nothing with the expansion.
 """
 
 import math
@@ -72,9 +75,53 @@ def test_hessian_is_symmetric():
     # fully symmetric (in body coordinates; the contact-frame map is linear).
     got, _ = _both(jnp.array([0.3, 4.0, 0.02]))  # far field
     h = np.asarray(got[2])
-    # The far field's hand-differentiated quadrature sums nodes in one order per index
-    # pair: symmetric to round-off, well inside the 1e-9 the Hessian is checked to.
+    # The far field's chain rule builds each index pair its own way: symmetric to
+    # round-off, well inside the 1e-9 the Hessian is checked to.
     np.testing.assert_allclose(h, np.transpose(h, (0, 2, 1)), atol=1e-9)
+
+
+def _dense_fan_rule(ccw, order):
+    """Nodes and signed weights of a collapsed order × order Gauss rule on the centroid
+    fan (triangle (0, a, b) from the unit square by q = x((1-y)a + yb), Jacobian x a×b)."""
+    xg, wg = np.polynomial.legendre.leggauss(order)
+    xg, wg = 0.5 * (xg + 1.0), 0.5 * wg
+    x, y = (g.ravel() for g in np.meshgrid(xg, xg, indexing="ij"))
+    w = np.outer(wg, wg).ravel() * x
+    a, b = ccw, np.roll(ccw, -1, axis=0)
+    q = x[None, :, None] * ((1 - y)[None, :, None] * a[:, None] + y[None, :, None] * b[:, None])
+    cross = a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]
+    return jnp.asarray(q.reshape(-1, 2)), jnp.asarray((w[None, :] * cross[:, None]).ravel())
+
+
+# Body-frame (v_x, v_y, ω) in the far field: ω = 0, both signs, up to the switch.
+FAR_POINTS = [
+    (0.3, 5.0, 0.0),
+    (-3.0, 1.0, -0.04),
+    (2.0, -2.0, 0.999 * math.hypot(2.0, -2.0) / (FAR_FIELD_RATIO * RADIUS)),
+    (0.0, -4.0, -0.999 * 4.0 / (FAR_FIELD_RATIO * RADIUS)),
+]
+
+
+@pytest.mark.parametrize("y", FAR_POINTS)
+def test_far_jet_matches_a_dense_quadrature_of_the_dissipation(y):
+    """The expansion's value, Jacobian and Hessian against a 40×40-point fan Gauss rule
+    per edge, differentiated node by node (`_node_jet`: the derivatives of |v_q|), up
+    to the switch, where the expansion converges slowest."""
+    from pushjax._model._friction_jet import _far_jet, _node_jet
+
+    poly = SYSTEM.polygon
+    nodes, weights = _dense_fan_rule(np.asarray(poly.ccw_vertices), 40)
+    v, w = jnp.array(y[:2]), jnp.asarray(y[2])
+    got = _far_jet(poly, v, w)
+    ref = _node_jet(nodes, weights, v, w)
+    # The expansion is truncated at P^12 (|P| < 1/10 in the far field): the value to
+    # ~1e-14, but each derivative of the series loses a factor of about k: at the
+    # switch, 6e-14 (Jacobian) and 2.7e-11 (Hessian) of the scale; the rule is
+    # converged (60×60 points give the same digits).
+    for g, r, tol in zip(got, ref, (1e-13, 1e-12, 1e-10), strict=True):
+        g, r = np.asarray(g), np.asarray(r)
+        assert np.all(np.isfinite(g))
+        np.testing.assert_allclose(g, r, rtol=0, atol=tol * np.max(np.abs(r)))
 
 
 @pytest.mark.parametrize("x", [(math.pi / 2, 0.4, 0.3, -0.2), (math.pi / 2 + 0.3, -1.1, 1e-3, 0.8)])
