@@ -1,5 +1,6 @@
 """The `pushjax` console script (`[project.scripts]`): `pushjax._cli.main` in a process
-of its own, with `EQX_ON_ERROR=nan` unless the environment sets it.
+of its own, with `EQX_ON_ERROR=nan` unless the environment sets it, and XLA's CPU
+compiler told to use its classic fusion emitters (`configure_xla`).
 
 Equinox reads `EQX_ON_ERROR` once, when it is first imported, and `import pushjax`
 imports it; so this module lives outside the package, and sets the variable before
@@ -12,11 +13,45 @@ NaN instead of stopping the program; pushjax validates those inputs before compi
 fail and no result changes. The library itself never sets the variable.
 """
 
+import importlib.metadata
 import os
+
+#: XLA's CPU compiler with its newer fusion emitters spends about 1.6x longer on
+#: pushjax's programs (thousands of small scalar fusions) and runs them no faster:
+#: Table 1's trial programs compile in 10.4 s instead of 17.4 s (frictionless) and
+#: 9.7 s instead of 15.3 s (rolling), and run in 0.60 s against 0.64 s and 0.48 s
+#: against 0.74 s for 16 trials (`jaxlib` 0.10.2, 2 cores). Results differ at
+#: round-off only.
+FAST_COMPILE_FLAG = "--xla_cpu_use_fusion_emitters=false"
+#: The `jaxlib` releases (major.minor) where the flag was checked to exist: XLA aborts
+#: the process on a flag it does not know, so it is not set for any other release.
+CHECKED_JAXLIB = ("0.10",)
+
+
+def configure_xla() -> bool:
+    """Add `FAST_COMPILE_FLAG` to `XLA_FLAGS`, before JAX starts, and say if it did.
+
+    Left alone when `XLA_FLAGS` already sets `xla_cpu_use_fusion_emitters` (the user's
+    choice wins), when `PUSHJAX_XLA_DEFAULTS=1`, or when the installed `jaxlib` is not
+    one of `CHECKED_JAXLIB`. Only entry points call it (the console script, the
+    benchmarks, the test suite); `import pushjax` changes no flag.
+    """
+    flags = os.environ.get("XLA_FLAGS", "")
+    if "xla_cpu_use_fusion_emitters" in flags or os.environ.get("PUSHJAX_XLA_DEFAULTS") == "1":
+        return False
+    try:
+        version = importlib.metadata.version("jaxlib")
+    except importlib.metadata.PackageNotFoundError:
+        return False
+    if ".".join(version.split(".")[:2]) not in CHECKED_JAXLIB:
+        return False
+    os.environ["XLA_FLAGS"] = f"{flags} {FAST_COMPILE_FLAG}".strip()
+    return True
 
 
 def main() -> int:
     os.environ.setdefault("EQX_ON_ERROR", "nan")
+    configure_xla()
     from pushjax._cli import main as cli_main
 
     return cli_main()

@@ -45,11 +45,16 @@ import sys
 import time
 from pathlib import Path
 
-import jax
-import jax.numpy as jnp
-import numpy as np
+import _pushjax_cli
 
-import pushjax
+# The console script's XLA setting, before JAX starts (a --previous run inherits it).
+_pushjax_cli.configure_xla()
+
+import jax  # noqa: E402
+import jax.numpy as jnp  # noqa: E402
+import numpy as np  # noqa: E402
+
+import pushjax  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _results_page import table as md_table  # noqa: E402
@@ -650,7 +655,10 @@ def main(argv=None):
         "pushjax_file": pushjax.__file__,
         "contacts": {},
     }
-    log(f"devices: {len(jax.devices())} x {jax.devices()[0].device_kind} ({jax.default_backend()})")
+    log(
+        f"devices: {len(jax.devices())} x {jax.devices()[0].device_kind} "
+        f"({jax.default_backend()}), XLA_FLAGS {os.environ.get('XLA_FLAGS', '')!r}"
+    )
     log(f"sizes {sizes}, SciPy on {args.scipy_trials} trials, target |du| {args.target_error}")
     # One draw for every use (a --time-only run of --previous makes the same one), so
     # the same trials everywhere.

@@ -36,7 +36,12 @@ import sys
 import time
 from pathlib import Path
 
-import jax
+import _pushjax_cli
+
+# The console script's XLA setting, before JAX starts (a --previous run inherits it).
+_pushjax_cli.configure_xla()
+
+import jax  # noqa: E402
 
 jax.config.update("jax_num_cpu_devices", os.cpu_count() or 1)
 
@@ -193,10 +198,11 @@ def main(argv=None):
         "cpu_count": os.cpu_count(),
         "load_average_start": os.getloadavg(),
         "pushjax_file": pushjax.__file__,
+        "xla_flags": os.environ.get("XLA_FLAGS", ""),
     }
     print(
         f"devices: {len(jax.devices())} x {jax.devices()[0].device_kind} {report['devices']}, "
-        f"load average {report['load_average_start']}"
+        f"load average {report['load_average_start']}, XLA_FLAGS {report['xla_flags']!r}"
     )
 
     # 1. Table 1: compile, then the 180 trials again after compilation.

@@ -18,6 +18,10 @@ Hypothesis profiles (tests set `max_examples` and `deadline` themselves):
 `HYPOTHESIS_PROFILE=ci` (or `dev`) overrides the choice. Both print the
 `@reproduce_failure` blob of a failing example.
 
+The console script's XLA flag (`_pushjax_cli.configure_xla`: XLA's classic CPU
+fusion emitters, which compile pushjax's programs about 1.6x faster) is set here too,
+before JAX starts, so the tests compile what the commands compile.
+
 After each test module, `_release_compiled_programs` empties JAX's in-memory caches
 (`jax.clear_caches`): a worker that runs many modules otherwise keeps every program it
 ever compiled, and CI once aborted inside XLA's compiler after 70 minutes of that. A
@@ -27,13 +31,19 @@ module's own programs stay cached while it runs.
 import gc
 import os
 
-import jax
-import numpy as np
-import pytest
-from hypothesis import assume, settings
-from hypothesis import strategies as st
+import _pushjax_cli
 
-import pushjax
+# The console script's XLA setting (`_pushjax_cli.configure_xla`), before JAX starts:
+# the tests run the programs users' commands compile, and compile them faster.
+_pushjax_cli.configure_xla()
+
+import jax  # noqa: E402
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
+from hypothesis import assume, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+import pushjax  # noqa: E402
 
 assert jax.config.jax_enable_x64
 

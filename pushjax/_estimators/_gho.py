@@ -20,7 +20,11 @@ with the known finger inputs frozen at the current time $t$: $v_F(t)$, and
 outside $\Phi$) takes $a_F = 0$ in $\Phi$, while `map_inputs="current"` uses $a_F(t)$.
 The observer's own drift always uses the true $v_F(t)$, $a_F(t)$.
 
-**Derivatives.** $\Phi$ comes from `pushjax.lie_derivatives` (nested `jax.jvp`) and
+**Derivatives.** Since the field's first row is $\dot s = r\omega$ exactly in every
+mode, $L_f^k s = r\,L_f^{k-1}\omega$: $\Phi = (s,\ r\omega,\ r f_\omega,\
+r\,\mathrm{D}f_\omega[f])$, with the last Lie derivative a `jax.jvp` along $f$ (one
+level of forward differentiation fewer per row than nesting `pushjax.lie_derivatives`
+from $s$, which gives the same map and which the observability module uses), and
 $\partial\Phi/\partial x$ from `jax.jacfwd`, through the plant's own vector fields
 (`pushjax.frictionless_vector_field`, `pushjax.rolling_vector_field`) with support
 friction replaced by its exact second-order Taylor model at $\hat x$
@@ -79,7 +83,6 @@ from .._model._dynamics import (
 from .._model._friction_jet import FrictionJet, friction_jet
 from .._model._push import Push, finger_motion, jump_times
 from .._model._system import PushSystem, known_contact
-from .._observability._lie import lie_derivatives
 from .._types import Array
 from ._base import AbstractContinuousObserver, EstimatorStatus, positive_number
 from ._gain import gho_gain
@@ -295,7 +298,19 @@ def _map_and_jacobian(obs: GHOObserver, t, x):
     v_F, a_F = _inputs(obs, t)
     jet = _jet(obs, x, v_F)
     a_map = a_F if obs.map_inputs == "current" else jnp.zeros_like(a_F)
-    phi = lie_derivatives(lambda y: y[0], lambda y: _field(obs, y, v_F, a_map, jet), obs.order - 1)
+    r = obs.system.finger_radius
+
+    def drift(y):
+        return _field(obs, y, v_F, a_map, jet)
+
+    def phi(y):
+        # L_f s = r ω in every mode (the field's first row is r ω exactly), so
+        # L_f^k s = r L_f^(k-1) ω: one jvp fewer per order than nesting from s.
+        f = drift(y)
+        rows = [y[0], r * y[2], r * f[2]]
+        if obs.order == 4:
+            rows.append(r * jax.jvp(lambda z: drift(z)[2], (y,), (f,))[1])
+        return jnp.stack(rows)
 
     def with_value(y):
         value = phi(y)  # traced once, returned as output and as aux

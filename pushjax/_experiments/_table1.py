@@ -15,6 +15,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from collections.abc import Callable
+from concurrent import futures as concurrent_futures
 
 import equinox as eqx
 import jax
@@ -190,6 +191,7 @@ def table1(
     block: int | None = None,
     base: PushSystem | None = None,
     edge: str = "known",
+    concurrent: int | None = None,
     **options,
 ) -> tuple[list[dict], dict[tuple, TrialResult]]:
     """Run Table 1: every row × estimator × inverse on the same trials per row.
@@ -209,11 +211,16 @@ def table1(
     - `edge`: `"known"` (default) or `"auto"`: the MLE hypothesises every pushable
       edge (`MLEEstimator(edges="auto")`), and the rows add `edge_accuracy`, the
       fraction of trials whose final edge is the true one. Only `"mle"` can.
+    - `concurrent`: how many batches run at once, each from its own thread (default:
+      2 in a single process, where it overlaps one batch's tracing and compiling,
+      which XLA does on one core, with another's; always 1 with several processes,
+      which must meet in their collectives in the same order).
     - `options`: `TrialConfig`'s keyword arguments (e.g. `rtol`, `sensor`).
 
     Trials of the same contact type (and estimator and inverse) run as one batch
-    (`run_trials`). Row `i`'s trials come from `fold_in(PRNGKey(seed), i)`, so every
-    estimator and inverse sees the same u₀, û₀ and noise.
+    (`run_trials`); each batch's results are the same however many run at once. Row
+    `i`'s trials come from `fold_in(PRNGKey(seed), i)`, so every estimator and inverse
+    sees the same u₀, û₀ and noise.
 
     **Returns** `(records, raw)`: the row records (`row_summary` plus the row's
     settings and the paper's numbers), sorted by row, and the raw `TrialResult`s by
@@ -230,6 +237,7 @@ def table1(
         raise InputError(
             f"edge: 'auto' (the unknown-edge bank) is the mle estimator's; got {list(estimators)}"
         )
+    jobs = []
     for contact in contacts:
         idx = [i for i, r in enumerate(rows) if r.contact == contact]
         if not idx:
@@ -249,32 +257,43 @@ def table1(
                 ]
                 batch = jax.tree.map(lambda *a: jnp.concatenate(a), *parts)
                 label = f"{contact} {estimator}" + (f" {inverse}" if estimator == "gho" else "")
-                report = None if progress is None else (lambda d, t, lb=label: progress(lb, d, t))
-                result = run_trials(config, batch, block=block, progress=report)
-                for k, i in enumerate(idx):
-                    part = jax.tree.map(
-                        lambda a, k=k: a[k * num_trials : (k + 1) * num_trials], result
-                    )
-                    raw[(i, estimator, inverse)] = part
-                    row = rows[i]
-                    records.append(
-                        {
-                            "contact": row.contact,
-                            "a_F": row.a_F,
-                            "lambda": row.lam,
-                            "estimator": estimator,
-                            "inverse": inverse if estimator == "gho" else None,
-                            **row_summary(part, config.estimator.flag_names()),
-                            "paper_tests": row.paper_tests,
-                            "paper_successes": row.paper_successes,
-                            "paper_mean_time": row.paper_mean_time,
-                        }
-                    )
-                    if edge == "auto":
-                        true_edge = int(config.system.edge)
-                        records[-1]["edge_accuracy"] = float(
-                            np.mean(np.asarray(part.edge) == true_edge)
-                        )
+                jobs.append((idx, estimator, inverse, config, batch, label))
+
+    def run(job):
+        _, _, _, config, batch, label = job
+        report = None if progress is None else (lambda d, t, lb=label: progress(lb, d, t))
+        return run_trials(config, batch, block=block, progress=report)
+
+    if concurrent is None:
+        concurrent = 2 if jax.process_count() == 1 else 1
+    if jax.process_count() > 1:
+        concurrent = 1
+    if concurrent > 1 and len(jobs) > 1:
+        with concurrent_futures.ThreadPoolExecutor(min(concurrent, len(jobs))) as pool:
+            results = list(pool.map(run, jobs))
+    else:
+        results = [run(job) for job in jobs]
+    for (idx, estimator, inverse, config, _, _), result in zip(jobs, results, strict=True):
+        for k, i in enumerate(idx):
+            part = jax.tree.map(lambda a, k=k: a[k * num_trials : (k + 1) * num_trials], result)
+            raw[(i, estimator, inverse)] = part
+            row = rows[i]
+            records.append(
+                {
+                    "contact": row.contact,
+                    "a_F": row.a_F,
+                    "lambda": row.lam,
+                    "estimator": estimator,
+                    "inverse": inverse if estimator == "gho" else None,
+                    **row_summary(part, config.estimator.flag_names()),
+                    "paper_tests": row.paper_tests,
+                    "paper_successes": row.paper_successes,
+                    "paper_mean_time": row.paper_mean_time,
+                }
+            )
+            if edge == "auto":
+                true_edge = int(config.system.edge)
+                records[-1]["edge_accuracy"] = float(np.mean(np.asarray(part.edge) == true_edge))
     order = {(r.contact, r.a_F, r.lam): i for i, r in enumerate(rows)}
     records.sort(key=lambda d: (order[(d["contact"], d["a_F"], d["lambda"])], d["estimator"]))
     return records, raw
