@@ -123,3 +123,32 @@ def test_the_cache_directory_follows_the_environment(monkeypatch, tmp_path):
 def test_the_console_script_is_the_entry_that_sets_eqx_on_error():
     scripts = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["scripts"]
     assert scripts == {"pushjax": "_pushjax_cli:main"}
+
+
+def test_configure_xla_adds_the_flag_once_and_leaves_a_users_choice(monkeypatch):
+    """The console script's XLA flag: added on the checked jaxlib, after the user's own
+    flags; never over a user's own setting of it, nor with `PUSHJAX_XLA_DEFAULTS=1`,
+    nor on a jaxlib where it was not checked (XLA aborts on a flag it does not know)."""
+    import importlib.metadata
+
+    import _pushjax_cli
+
+    flag = _pushjax_cli.FAST_COMPILE_FLAG
+    monkeypatch.delenv("PUSHJAX_XLA_DEFAULTS", raising=False)
+    monkeypatch.setattr(importlib.metadata, "version", lambda name: "0.10.2")
+    monkeypatch.setenv("XLA_FLAGS", "--xla_force_host_platform_device_count=2")
+    assert _pushjax_cli.configure_xla()
+    assert os.environ["XLA_FLAGS"] == f"--xla_force_host_platform_device_count=2 {flag}"
+    assert not _pushjax_cli.configure_xla()  # once
+    assert os.environ["XLA_FLAGS"].count("xla_cpu_use_fusion_emitters") == 1
+    monkeypatch.setenv("XLA_FLAGS", "--xla_cpu_use_fusion_emitters=true")
+    assert not _pushjax_cli.configure_xla()
+    assert os.environ["XLA_FLAGS"] == "--xla_cpu_use_fusion_emitters=true"
+    monkeypatch.delenv("XLA_FLAGS")
+    monkeypatch.setenv("PUSHJAX_XLA_DEFAULTS", "1")
+    assert not _pushjax_cli.configure_xla() and "XLA_FLAGS" not in os.environ
+    monkeypatch.delenv("PUSHJAX_XLA_DEFAULTS")
+    monkeypatch.setattr(importlib.metadata, "version", lambda name: "0.11.0")
+    assert not _pushjax_cli.configure_xla() and "XLA_FLAGS" not in os.environ
+    monkeypatch.setattr(importlib.metadata, "version", lambda name: "0.10.0")
+    assert _pushjax_cli.configure_xla() and os.environ["XLA_FLAGS"] == flag

@@ -149,7 +149,10 @@ _SHARDED = textwrap.dedent(
 
 def test_sharded_run_matches_one_device(rolling):
     _, _, _, result = rolling
-    env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=4")
+    # The parent's XLA flags too (conftest's `_pushjax_cli.configure_xla`), so that the
+    # two runs differ only in the device count.
+    flags = f"{os.environ.get('XLA_FLAGS', '')} --xla_force_host_platform_device_count=4"
+    env = dict(os.environ, XLA_FLAGS=flags.strip())
     code = _SHARDED.format(tests=str(Path(__file__).parent))
     out = subprocess.run(
         [sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=900
@@ -161,6 +164,30 @@ def test_sharded_run_matches_one_device(rolling):
     np.testing.assert_allclose(sharded["u_hat"], np.asarray(result.u_hat), rtol=0, atol=1e-10)
     ct = np.asarray(result.convergence_time)
     np.testing.assert_allclose(np.asarray(sharded["convergence_time"], float), ct, atol=1e-10)
+
+
+def test_vmapped_blocks_match_trials_run_one_after_another(rolling):
+    """`run_trials(vectorize=True)` (vmapped blocks, the accelerators' default) against
+    the CPU default (`lax.map`, one trial after another): the same trials, the same
+    outcomes and steps, times and estimates to round-off."""
+    config, _, trials, result = rolling
+    vmapped = pushjax.run_trials(config, trials, block=4, vectorize=True)
+    np.testing.assert_array_equal(vmapped.outcome, np.asarray(result.outcome))
+    np.testing.assert_array_equal(vmapped.num_steps, np.asarray(result.num_steps))
+    np.testing.assert_allclose(vmapped.u_hat, np.asarray(result.u_hat), rtol=0, atol=1e-10)
+    ct, vt = np.asarray(result.convergence_time), np.asarray(vmapped.convergence_time)
+    np.testing.assert_allclose(vt, ct, rtol=0, atol=1e-10)
+
+
+def test_concurrent_batches_give_the_rows_of_one_at_a_time():
+    """`table1(concurrent=2)` runs its batches from two threads: bit-identical rows."""
+    rows = [pushjax.PAPER_TABLE1[0], pushjax.PAPER_TABLE1[2]]
+    one, raw_one = pushjax.table1(2, rows=rows, concurrent=1)
+    two, raw_two = pushjax.table1(2, rows=rows, concurrent=2)
+    assert one == two
+    for key, res in raw_one.items():
+        for name in ("u_hat", "outcome", "convergence_time", "num_steps"):
+            np.testing.assert_array_equal(getattr(raw_two[key], name), getattr(res, name))
 
 
 def test_cli_table1_json_and_files(rolling, tmp_path, capsys):
