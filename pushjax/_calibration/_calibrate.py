@@ -452,8 +452,10 @@ def calibrate(
     - `optimizer`: an optax transformation on the flat parameter vector (default
       `levenberg_marquardt()`); it gets `value` and `curvature` as extra arguments.
     - `max_iterations`, `tolerance`: stop after this many updates, or once an accepted
-      update lowers the loss by less than `tolerance` (relative), or (the default
-      optimiser) once the damping is at its cap and a step still does not lower it.
+      update lowers the loss by less than `tolerance` (relative), or once the loss is
+      at round-off (`ROUND_OFF_LOSS` of the starting loss: an exact fit), or (the
+      default optimiser) once the damping is at its cap and a step still does not
+      lower it.
     - `path_tolerance`: for `push_from_positions`, cm.
     - `batch_size`: pushes simulated per vmapped call (default 1 on CPU, all on an
       accelerator).
@@ -545,6 +547,13 @@ class _Minimum(NamedTuple):
     converged: bool
 
 
+#: The loss, relative to the starting loss, below which a fit is exact to round-off:
+#: the misfit's RMS is 1e3 ε of its starting size. On noise-free recordings the
+#: loss falls from O(1) to ~1e-27 and then only wanders at that floor, so the relative
+#: decrease test alone may never fire; noisy data never get near it.
+ROUND_OFF_LOSS = (1e3 * float(np.finfo(float).eps)) ** 2
+
+
 def _minimise(
     problem: _Problem,
     theta: np.ndarray,
@@ -556,9 +565,10 @@ def _minimise(
     """Run `optimizer` from `theta`, keeping the best point evaluated.
 
     Stops once an accepted update lowers the loss by less than `tolerance` (relative),
-    after `max_iterations` updates, or (Levenberg–Marquardt) when the damping has
-    reached its cap and the last step still did not lower the loss: the last two are
-    convergence.
+    once the loss is at round-off (`ROUND_OFF_LOSS` times the starting loss: an exact
+    fit, where further steps only trade round-off), after `max_iterations` updates,
+    or (Levenberg–Marquardt) when the damping has reached its cap and the last step
+    still did not lower the loss. All but the iteration limit are convergence.
     """
     if not isinstance(optimizer, optax.GradientTransformationExtraArgs):
         optimizer = optax.with_extra_args_support(optimizer)
@@ -573,12 +583,15 @@ def _minimise(
         evaluations += 1
         value = problem.loss(residuals)
         if initial_residuals is None:
-            initial_residuals = residuals
+            initial_residuals, initial_value = residuals, value
         improved = best is None or value <= best[1]
         if improved:
             previous = None if best is None else best[1]
             best = (theta.copy(), value, curvature, residuals, outcomes)
             if previous is not None and previous - value <= tolerance * previous:
+                converged = True
+                break
+            if value <= ROUND_OFF_LOSS * initial_value:
                 converged = True
                 break
         if iterations >= max_iterations:
