@@ -95,6 +95,12 @@ def _counts(batches, results, num_per_row):
     return rows
 
 
+def _outcome_counts(rows):
+    """The integer fields of `_counts`'s rows (outcomes and flags counted): the floats
+    beside them (mean times, steps, errors) differ at round-off between versions."""
+    return [{k: v for k, v in row.items() if isinstance(v, int | str)} for row in rows]
+
+
 def _simulated_seconds(results):
     return {c: float(np.sum(np.asarray(r.end_time))) for c, r in results.items()}
 
@@ -238,7 +244,7 @@ def main(argv=None):
             wall_after_compile_s=p_t["wall_after_compile_s"],
             compile_ratio=p_t["compile_s"] / t["compile_s"],
             run_ratio=p_t["wall_after_compile_s"] / t["wall_after_compile_s"],
-            same_counts=p_t["counts"] == t["counts"],
+            same_counts=_outcome_counts(p_t["counts"]) == _outcome_counts(t["counts"]),
         )
         report["previous"] = run
         print(
