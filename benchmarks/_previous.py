@@ -19,9 +19,27 @@ import sys
 import tempfile
 from pathlib import Path
 
-__all__ = ["run_previous"]
+__all__ = ["check_revision", "run_previous"]
 
 _REPO = Path(__file__).resolve().parent.parent
+
+
+def check_revision(parser, rev: str | None) -> None:
+    """Fail at once, through `parser.error` (exit 2, one line), if `rev` is not a commit
+    of this repository: before the benchmark spends minutes on the current version."""
+    if rev is None:
+        return
+    try:
+        found = subprocess.run(
+            ["git", "rev-parse", "--verify", "--quiet", f"{rev}^{{commit}}"],
+            cwd=_REPO,
+            capture_output=True,
+            text=True,
+        )
+    except OSError as exc:
+        parser.error(f"--previous: cannot run git ({exc})")
+    if found.returncode != 0:
+        parser.error(f"--previous: {rev!r} is not a revision of {_REPO}")
 
 
 def run_previous(rev: str, script: str, args: list[str], report_name: str) -> dict:

@@ -621,6 +621,9 @@ def main(argv=None):
     parser.add_argument("--time-only", action="store_true", help=argparse.SUPPRESS)
     parser.add_argument("--tolerance", type=float, help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
+    from _previous import check_revision
+
+    check_revision(parser, args.previous)
     sizes = [int(s) for s in args.sizes.split(",")]
     if args.quick:
         sizes = [1, 20]

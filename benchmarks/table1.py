@@ -197,6 +197,9 @@ def main(argv=None):
     )
     p.add_argument("--time-only", action="store_true", help=argparse.SUPPRESS)  # for --previous
     args = p.parse_args(argv)
+    from _previous import check_revision
+
+    check_revision(p, args.previous)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     report = {
