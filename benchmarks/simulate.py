@@ -371,24 +371,12 @@ def _best_time(fn, *a, repeats=3) -> tuple[float, float]:
     return best
 
 
-def _fan_gauss_rule(ccw, order):
-    """Nodes `(m, 2)` and signed weights `(m,)` of the collapsed Gauss rule on the
-    centroid fan: triangle `(0, a, b)` is the image of the unit square under
-    `q = x((1-y)a + yb)`, Jacobian `x a×b`."""
-    xg, wg = np.polynomial.legendre.leggauss(order)
-    xg, wg = 0.5 * (xg + 1.0), 0.5 * wg
-    x, y = (z.ravel() for z in np.meshgrid(xg, xg, indexing="ij"))
-    w = (np.outer(wg, wg) * np.meshgrid(xg, xg, indexing="ij")[0]).ravel()
-    a, b = ccw, np.roll(ccw, -1, axis=0)
-    pts = x[None, :, None] * ((1 - y)[None, :, None] * a[:, None] + y[None, :, None] * b[:, None])
-    cross = a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]
-    return jnp.asarray(pts.reshape(-1, 2)), jnp.asarray((w[None, :] * cross[:, None]).ravel())
-
-
 def _previous_far_field(poly, velocity, omega):
     """The far field of pushjax before the moment expansion: the collapsed fan Gauss rule
     (order 8: 64 nodes per edge, 448 on this 7-gon), one rsqrt per node."""
-    q, w = _fan_gauss_rule(np.asarray(poly.ccw_vertices), 8)
+    from pushjax._model._geometry import _fan_rule
+
+    q, w = (jnp.asarray(a) for a in _fan_rule(np.asarray(poly.ccw_vertices), 8))
     qx, qy = q[:, 0], q[:, 1]
     ax = velocity[0] - omega * qy
     ay = velocity[1] + omega * qx

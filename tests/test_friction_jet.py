@@ -80,19 +80,6 @@ def test_hessian_is_symmetric():
     np.testing.assert_allclose(h, np.transpose(h, (0, 2, 1)), atol=1e-9)
 
 
-def _dense_fan_rule(ccw, order):
-    """Nodes and signed weights of a collapsed order × order Gauss rule on the centroid
-    fan (triangle (0, a, b) from the unit square by q = x((1-y)a + yb), Jacobian x a×b)."""
-    xg, wg = np.polynomial.legendre.leggauss(order)
-    xg, wg = 0.5 * (xg + 1.0), 0.5 * wg
-    x, y = (g.ravel() for g in np.meshgrid(xg, xg, indexing="ij"))
-    w = np.outer(wg, wg).ravel() * x
-    a, b = ccw, np.roll(ccw, -1, axis=0)
-    q = x[None, :, None] * ((1 - y)[None, :, None] * a[:, None] + y[None, :, None] * b[:, None])
-    cross = a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]
-    return jnp.asarray(q.reshape(-1, 2)), jnp.asarray((w[None, :] * cross[:, None]).ravel())
-
-
 # Body-frame (v_x, v_y, ω) in the far field: ω = 0, both signs, up to the switch.
 FAR_POINTS = [
     (0.3, 5.0, 0.0),
@@ -108,9 +95,10 @@ def test_far_jet_matches_a_dense_quadrature_of_the_dissipation(y):
     per edge, differentiated node by node (`_node_jet`: the derivatives of |v_q|), up
     to the switch, where the expansion converges slowest."""
     from pushjax._model._friction_jet import _far_jet, _node_jet
+    from tests.test_friction import _fan_gauss
 
     poly = SYSTEM.polygon
-    nodes, weights = _dense_fan_rule(np.asarray(poly.ccw_vertices), 40)
+    nodes, weights = (jnp.asarray(a) for a in _fan_gauss(poly.ccw_vertices, np.zeros(2), 40))
     v, w = jnp.array(y[:2]), jnp.asarray(y[2])
     got = _far_jet(poly, v, w)
     ref = _node_jet(nodes, weights, v, w)

@@ -264,10 +264,10 @@ def table1(
         report = None if progress is None else (lambda d, t, lb=label: progress(lb, d, t))
         return run_trials(config, batch, block=block, progress=report)
 
-    if concurrent is None:
-        concurrent = 2 if jax.process_count() == 1 else 1
     if jax.process_count() > 1:
         concurrent = 1
+    elif concurrent is None:
+        concurrent = 2
     if concurrent > 1 and len(jobs) > 1:
         with concurrent_futures.ThreadPoolExecutor(min(concurrent, len(jobs))) as pool:
             results = list(pool.map(run, jobs))

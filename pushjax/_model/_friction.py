@@ -170,14 +170,24 @@ def _far_field_matrix(polygon: Polygon) -> Array:
     return jnp.concatenate(blocks, axis=0)
 
 
+def _powers(p1: Array, n: int) -> Array:
+    """`(P^k)_{k<n}` of a complex scalar by doubling (`[1, P]`, then `[1..P^3]`,
+    `[1..P^7]`, ...: a few vector products, which XLA compiles in about half the time
+    of n chained scalar ones)."""
+    powers, square = jnp.stack([jnp.ones_like(p1), p1]), p1
+    while powers.shape[0] < n:
+        square = square * square  # P^(2^j)
+        powers = jnp.concatenate([powers, powers * square])
+    return powers[:n]
+
+
 def _integrals_far_field(polygon: Polygon, velocity: Array, omega: Array):
     """`(∫v̂ dA, ∫q×v̂ dA)` by the moment expansion (module docstring); needs `v != 0`
     and `|ω| R < |v|` (converges like `(|ω| R/|v|)^N`).
 
-    The powers `p = (P^k)` by doubling (`[1, P]`, then `[1..P^3]`, `[1..P^7]`, ...: a
-    few vector products, which XLA compiles in about half the time of twelve chained
-    scalar ones), then both quadratic forms `pᵀ M p̄` from one real matrix-vector
-    product (a matrix-matrix product under `vmap`).
+    The powers `p = (P^k)` by doubling (`_powers`), then both quadratic forms
+    `pᵀ M p̄` from one real matrix-vector product (a matrix-matrix product under
+    `vmap`).
     """
     n = MOMENT_ORDER + 1
     vx, vy = velocity[0], velocity[1]
@@ -185,12 +195,7 @@ def _integrals_far_field(polygon: Polygon, velocity: Array, omega: Array):
     inv = jax.lax.rsqrt(speed2)
     # P = iωR/V = iωR V̄/|V|² = (ωR/|V|²)(vy + i vx).
     k = omega * polygon.circumradius / speed2
-    p1 = k * vy + 1j * (k * vx)
-    powers, square = jnp.stack([jnp.ones_like(p1), p1]), p1
-    while powers.shape[0] < n:
-        square = square * square  # P^(2^j)
-        powers = jnp.concatenate([powers, powers * square])
-    powers = powers[:n]
+    powers = _powers(k * vy + 1j * (k * vx), n)
     pr, pi = jnp.real(powers), jnp.imag(powers)
     w = _far_field_matrix(polygon) @ jnp.concatenate([pr, pi])
     # S = p · w, for w of each matrix.

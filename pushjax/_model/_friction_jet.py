@@ -48,7 +48,7 @@ import jax.numpy as jnp
 from jax import lax
 
 from .._types import Array
-from ._friction import _COEFFICIENTS, FAR_FIELD_RATIO, _g_and_h
+from ._friction import _COEFFICIENTS, FAR_FIELD_RATIO, _g_and_h, _powers
 from ._geometry import MOMENT_ORDER, Polygon
 from ._system import PushSystem
 
@@ -135,12 +135,7 @@ def _far_jet(polygon: Polygon, velocity: Array, omega: Array):
         return k * y[1], k * y[0]  # P = a + ib = (ωR/|V|²)(v_y + i v_x)
 
     a0, b0 = p_of(y0)
-    p1 = a0 + 1j * b0
-    powers, square = jnp.stack([jnp.ones_like(p1), p1]), p1
-    while powers.shape[0] < n:
-        square = square * square
-        powers = jnp.concatenate([powers, powers * square])
-    powers = powers[:n]
+    powers = _powers(a0 + 1j * b0, n)
     k = jnp.arange(n, dtype=float)
     zero = jnp.zeros(1, powers.dtype)
     first = k * jnp.concatenate([zero, powers[:-1]])

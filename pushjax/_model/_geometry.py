@@ -72,18 +72,12 @@ def _segments_intersect(p1, p2, q1, q2, tol: float) -> bool:
     return False
 
 
-def _complex_moments(ccw: np.ndarray, radius: float, order: int) -> np.ndarray:
-    r"""Normalised complex moments $m_{kl} = \frac1A\int_B (z/R)^k(\bar z/R)^l\,dA$.
-
-    `ccw`: the counter-clockwise vertices relative to the centroid; `z = x + iy`;
-    `R = radius`. Returns `(2, order + 1, order + 2)`: the real and imaginary parts for
-    `k <= order`, `l <= order + 1`. Exact up to round-off: a collapsed Gauss–Legendre
-    rule on the centroid fan (`q = x((1-y)a + yb)`, Jacobian `x a×b`) with `order + 3`
-    points per axis is exact for these polynomials (degree `<= 2 order + 2` in `x`,
-    counting the Jacobian, and `<= 2 order + 1` in `y`), and signed triangle weights
-    make it exact for non-convex polygons too.
-    """
-    xg, wg = np.polynomial.legendre.leggauss(order + 3)
+def _fan_rule(ccw: np.ndarray, order: int) -> tuple[np.ndarray, np.ndarray]:
+    """Nodes `(m, 2)` and signed weights `(m,)` of the collapsed `order`-point Gauss
+    rule on the fan of triangles `(0, a, b)` of the ccw vertices `ccw` (relative to the
+    fan's apex): the unit square maps to each by `q = x((1-y)a + yb)`, Jacobian
+    `x a×b`; signed weights make it exact for non-convex polygons too."""
+    xg, wg = np.polynomial.legendre.leggauss(order)
     xg, wg = 0.5 * (xg + 1.0), 0.5 * wg
     x, y = np.meshgrid(xg, xg, indexing="ij")
     w = (np.outer(wg, wg) * x).ravel()
@@ -91,7 +85,22 @@ def _complex_moments(ccw: np.ndarray, radius: float, order: int) -> np.ndarray:
     a, b = ccw, np.roll(ccw, -1, axis=0)
     pts = x[None, :, None] * ((1 - y)[None, :, None] * a[:, None] + y[None, :, None] * b[:, None])
     wts = (w[None, :] * _cross(a, b)[:, None]).ravel()
-    z = (pts[..., 0] + 1j * pts[..., 1]).ravel() / radius
+    return pts.reshape(-1, 2), wts
+
+
+def _complex_moments(ccw: np.ndarray, radius: float, order: int) -> np.ndarray:
+    r"""Normalised complex moments $m_{kl} = \frac1A\int_B (z/R)^k(\bar z/R)^l\,dA$.
+
+    `ccw`: the counter-clockwise vertices relative to the centroid; `z = x + iy`;
+    `R = radius`. Returns `(2, order + 1, order + 2)`: the real and imaginary parts for
+    `k <= order`, `l <= order + 1`. Exact up to round-off: the centroid fan's
+    collapsed Gauss–Legendre rule (`_fan_rule`) with `order + 3`
+    points per axis is exact for these polynomials (degree `<= 2 order + 2` in `x`,
+    counting the Jacobian, and `<= 2 order + 1` in `y`), and signed triangle weights
+    make it exact for non-convex polygons too.
+    """
+    pts, wts = _fan_rule(ccw, order + 3)
+    z = (pts[:, 0] + 1j * pts[:, 1]) / radius
     zk = z[:, None] ** np.arange(order + 1)
     zl = np.conj(z)[:, None] ** np.arange(order + 2)
     m = np.einsum("i,ik,il->kl", wts, zk, zl) / np.sum(wts)
