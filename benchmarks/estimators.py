@@ -18,7 +18,10 @@ Then the targets of issue 10 at 0.5° (mle: ≥ 29 of 30 valid plants converged 
 row; RMSE ≤ 1.25 × CRLB; coverage 90–98%), the real-time factor of one on-line MLE run
 on one core (1.5 s of data at 2000 Hz, divided by its compute time), and the unknown
 edge: a confusion matrix of `pushjax.mle_edge_bank` over random trials on every
-pushable edge of `TABLE1_HEPTAGON` (`--edge-trials` per edge, 0.6 s pushes). A plot of
+pushable edge of `TABLE1_HEPTAGON` (`--edge-trials` per edge, pushes of
+`--edge-duration` s, default 1.5: the target is the edge "by 1.5 s"), with the
+posterior the bank gave the edge it chose and the true one, and the accuracy among the
+trials where it was confident (chosen edge's posterior ≥ 0.9). A plot of
 RMSE against noise with the bound is written to `DIR/rmse_vs_noise.png`; the numbers
 to `DIR/bench_estimators.json` and `.txt` and the documentation page
 `docs/results/estimators.md`.
@@ -34,7 +37,12 @@ import sys
 import time
 from pathlib import Path
 
-import jax
+import _pushjax_cli
+
+# The console script's XLA setting, before JAX starts (docs: "Compiling faster on CPU").
+_pushjax_cli.configure_xla()
+
+import jax  # noqa: E402
 
 jax.config.update("jax_num_cpu_devices", os.cpu_count() or 1)
 
@@ -44,6 +52,9 @@ import pushjax  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).parent))
 from _results_page import code, table, write_page  # noqa: E402
+
+#: The edge bank is "confident" when its chosen edge has at least this posterior.
+CONFIDENT = 0.9
 
 LABELS = {"gho": "gho (damped)", "mle": "mle", "ekf": "ekf", "newton": "newton"}
 
@@ -55,6 +66,17 @@ def _theta_rmse(result, plant_valid) -> float | None:
     last = np.maximum(np.sum(np.asarray(result.valid), axis=-1) - 1, 0)
     ds = np.take_along_axis(np.asarray(result.s_hat) - np.asarray(result.s), last[:, None], -1)
     return float(np.sqrt(np.mean(ds[plant_valid, 0] ** 2)))  # r = 1 cm
+
+
+def _rms_z(result, plant_valid) -> float | None:
+    """RMS over the valid plants of each trial's error in û at 1.5 s over its own
+    Cramér–Rao standard deviation: 1 for an efficient estimator. Unlike `rmse_u /
+    crlb_u` (RMS over RMS), it weighs every trial alike; that ratio is ruled by the few
+    trials whose bound is largest (u₀ near an end of the edge)."""
+    if not plant_valid.any():
+        return None
+    z = np.asarray(result.final_error)[plant_valid] / np.asarray(result.crlb_u)[plant_valid]
+    return float(np.sqrt(np.mean(z**2)))
 
 
 def run_noise_levels(args, estimators):
@@ -109,6 +131,7 @@ def run_noise_levels(args, estimators):
                         "rmse_u": rec["rmse_u"],
                         "crlb_u": rec["crlb_u"],
                         "rmse_over_crlb": ratio,
+                        "rms_z": _rms_z(result, plant),
                         "rmse_theta": _theta_rmse(result, plant),
                         "coverage": rec["coverage"],
                     }
@@ -139,6 +162,7 @@ def targets(rows):
                 "converged_ok": r["converged_valid"] >= need,
                 "rmse/crlb": r["rmse_over_crlb"],
                 "rmse_ok": r["rmse_over_crlb"] is not None and r["rmse_over_crlb"] <= 1.25,
+                "rms_z": r["rms_z"],
                 "coverage": r["coverage"],
                 "coverage_ok": r["coverage"] is not None and 0.90 <= r["coverage"] <= 0.98,
             }
@@ -174,8 +198,14 @@ def real_time_factor(noise: float = 0.5):
     }
 
 
-def edge_confusion(trials_per_edge: int, noise: float = 0.5, seed: int = 1):
-    """Confusion matrix of the edge bank over random pushes on every pushable edge."""
+def edge_confusion(trials_per_edge: int, duration: float = 1.5, noise: float = 0.5, seed: int = 1):
+    """Confusion matrix of the edge bank over random pushes on every pushable edge.
+
+    Trials are Table 1's frictionless a_F = 10 draws (u₀ uniform on the edge), pushed
+    for `duration` s; those whose plant leaves the model are skipped. Besides the
+    matrix: each trial's posterior of the chosen and of the true edge, and the accuracy
+    among trials whose chosen edge has posterior ≥ `CONFIDENT`.
+    """
     base = pushjax.table1_system("frictionless")
     edges = pushjax.pushable_edges(base)
     row = pushjax.Table1Row("frictionless", 10.0, 10.0, 0, 0.0)
@@ -188,11 +218,14 @@ def edge_confusion(trials_per_edge: int, noise: float = 0.5, seed: int = 1):
         return jax.vmap(lambda d: pushjax.mle_edge_bank(est, d))(data)
 
     skipped = 0
+    trials_out = []
     for a, e in enumerate(edges):
         system = pushjax.PushSystem(
             base.polygon, edge=e, finger_radius=1.0, support_mu=0.3, contact_mu=0.0
         )
-        config = pushjax.TrialConfig(system, contact="frictionless", sensor=sensor, duration=0.6)
+        config = pushjax.TrialConfig(
+            system, contact="frictionless", sensor=sensor, duration=duration
+        )
         trials = pushjax.table1_trials(
             config, row, trials_per_edge, jax.random.fold_in(jax.random.PRNGKey(seed), e)
         )
@@ -201,13 +234,33 @@ def edge_confusion(trials_per_edge: int, noise: float = 0.5, seed: int = 1):
         result = bank(data)
         ok = np.asarray(records.outcome) == 0
         skipped += int(np.sum(~ok))
-        for b in np.asarray(result.best)[ok]:
-            confusion[a, edges.index(int(b))] += 1
+        probabilities = np.asarray(result.probabilities)
+        u0 = np.asarray(records.states)[:, 0, 1]
+        for k in np.flatnonzero(ok):
+            b = edges.index(int(np.asarray(result.best)[k]))
+            confusion[a, b] += 1
+            trials_out.append(
+                {
+                    "edge": e,
+                    "u0": float(u0[k]),
+                    "chosen": edges[b],
+                    "p_chosen": float(probabilities[k, b]),
+                    "p_true": float(probabilities[k, a]),
+                }
+            )
+        print(f"  edge bank: edge {e} done", flush=True)
     accuracy = float(np.trace(confusion) / max(confusion.sum(), 1))
+    confident = [t for t in trials_out if t["p_chosen"] >= CONFIDENT]
     return {
+        "duration_s": duration,
         "edges": list(edges),
         "confusion": confusion.tolist(),
         "accuracy": accuracy,
+        "confident_fraction": len(confident) / max(len(trials_out), 1),
+        "confident_accuracy": (
+            float(np.mean([t["chosen"] == t["edge"] for t in confident])) if confident else None
+        ),
+        "wrong": [t for t in trials_out if t["chosen"] != t["edge"]],
         "skipped_invalid_plants": skipped,
     }
 
@@ -245,6 +298,7 @@ def main(argv=None):
     p.add_argument("--noises", default="0.1,0.25,0.5,1,2", help="sensor noise levels, degrees")
     p.add_argument("--estimators", default="mle,ekf,gho,newton")
     p.add_argument("--edge-trials", type=int, default=4, help="edge-bank trials per edge")
+    p.add_argument("--edge-duration", type=float, default=1.5, help="edge-bank push duration, s")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", default="results/bench_estimators")
     args = p.parse_args(argv)
@@ -256,7 +310,7 @@ def main(argv=None):
     rows, cost = run_noise_levels(args, estimators)
     goals = targets(rows)
     rtf = real_time_factor() if "mle" in estimators else None
-    edges = edge_confusion(args.edge_trials) if args.edge_trials > 0 else None
+    edges = edge_confusion(args.edge_trials, args.edge_duration) if args.edge_trials > 0 else None
 
     header = [
         "σ°",
@@ -268,6 +322,7 @@ def main(argv=None):
         "rmse_u",
         "crlb_u",
         "ratio",
+        "rms z",
         "rmse_θ",
         "coverage",
     ]
@@ -282,6 +337,7 @@ def main(argv=None):
             r["rmse_u"],
             r["crlb_u"],
             r["rmse_over_crlb"],
+            r["rms_z"],
             r["rmse_theta"],
             r["coverage"],
         ]
