@@ -57,6 +57,7 @@ import numpy as np  # noqa: E402
 import pushjax  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+import _peak  # noqa: E402
 from _results_page import table as md_table  # noqa: E402
 from _results_page import write_page  # noqa: E402
 
@@ -508,6 +509,26 @@ def profile(name, system, push, states, tol, args):
     log(
         f"profile {name}: Tsit5 steps/trial mean {total.mean():.0f}, max {total.max()}; "
         f"vmap lane efficiency {out['vmap_lane_efficiency']:.2f}"
+    )
+    # 7 field evaluations per Tsit5 step (6 stages, FSAL, and the folded event's one)
+    # against the float64 matmul peak measured now (benchmarks/_peak.py).
+    x_one = x0[0]
+    _, v0, a0 = pushjax.finger_motion(push, 0.0)
+    mode = pushjax.select_mode(system, x_one, v0, a0)
+    field_flop = _peak.flops(lambda y: pushjax.mode_vector_field(system, mode, y, v0, a0)[0], x_one)
+    peak = _peak.matmul_peak()
+    wall = _best_time(sim, x0, repeats=1)[0]
+    useful, fraction = _peak.fraction_of_peak(field_flop, 7 * steps.sum(), wall, peak)
+    out.update(
+        field_flop_per_evaluation=field_flop,
+        matmul_peak_gflop_s=peak / 1e9,
+        useful_gflop_s=useful / 1e9,
+        fraction_of_peak=fraction,
+    )
+    log(
+        f"profile {name}: the field is {field_flop:.0f} FLOP per evaluation; simulate does "
+        f"{useful / 1e9:.3f} GFLOP/s of it, {100 * fraction:.2f}% of the float64 matmul peak "
+        f"({peak / 1e9:.1f} GFLOP/s, measured now)"
     )
     friction = out["friction_us_per_eval_batched_1000"]["support_friction"]
     for label, v in variants.items():

@@ -51,6 +51,7 @@ import numpy as np  # noqa: E402
 import pushjax  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).parent))
+import _peak  # noqa: E402
 from _results_page import table, write_page  # noqa: E402
 
 # The SciPy reference (`_gho_reference`) is imported where it is used, so that a
@@ -142,6 +143,38 @@ def _rhs_profile(n=512):
             timing[name] = best / n
         out[contact] = timing
     return out
+
+
+def _flop_fraction(results, wall_s):
+    """The run's useful arithmetic against the float64 matmul peak (`_peak`).
+
+    Useful: per Tsit5 step of a trial's joint solve, 6 evaluations (FSAL) of the
+    plant's field and the observer's, at the FLOP XLA counts for one state.
+    """
+    useful, per_eval = 0.0, {}
+    for contact, result in results.items():
+        config = pushjax.table1_config(contact)
+        push = pushjax.Push([0.0, 5.0], [[0.5, 0.0, 10.0]])
+        obs = pushjax.GHOObserver(config.system, push, 10.0)
+        x = jnp.asarray([math.pi / 2, 0.3, 0.5, -0.2][: config.order])
+        v_F, a_F = jnp.array([0.0, 6.0]), jnp.array([0.0, 10.0])
+        field = (
+            pushjax.frictionless_vector_field
+            if contact == "frictionless"
+            else pushjax.rolling_vector_field
+        )
+        flop = _peak.flops(lambda y: field(config.system, y, v_F, a_F)[0], x) + _peak.flops(
+            lambda y: pushjax.gho_vector_field(obs, 0.1, y, y[0] + 0.01), x
+        )
+        per_eval[contact] = flop
+        useful += flop * 6 * float(np.sum(np.asarray(result.num_steps)))
+    peak = _peak.matmul_peak()
+    return {
+        "flop_per_joint_evaluation": per_eval,
+        "matmul_peak_gflop_s": peak / 1e9,
+        "useful_gflop_s": useful / wall_s / 1e9,
+        "fraction_of_peak": useful / wall_s / peak,
+    }
 
 
 def _reference(batches, results, count):
@@ -312,6 +345,7 @@ def main(argv=None):
 
     # 5. What bounds it.
     report["rhs_profile_s_per_state"] = _rhs_profile()
+    report["peak"] = _flop_fraction(results, second)
     report["load_average_end"] = os.getloadavg()
 
     lines = [
@@ -358,6 +392,13 @@ def main(argv=None):
                 + " ".join(f"{k}={a[k]}|{b[k]}" for k in keys)
             )
     lines.append(f"RHS profile (s per state): {report['rhs_profile_s_per_state']}")
+    peak = report["peak"]
+    lines.append(
+        f"arithmetic: {peak['useful_gflop_s']:.3f} GFLOP/s of plant and observer fields "
+        f"({peak['flop_per_joint_evaluation']} FLOP per joint evaluation), "
+        f"{100 * peak['fraction_of_peak']:.2f}% of the float64 matmul peak "
+        f"{peak['matmul_peak_gflop_s']:.1f} GFLOP/s measured in this run"
+    )
     text = "\n".join(lines)
     print(text)
     (out / "bench_table1.txt").write_text(text + "\n")
@@ -419,6 +460,12 @@ def _write_results_page(report):
                         [f"throughput at {r['trials']} trials (trials/s)", r["trials_per_s"]]
                         for r in report["throughput"]
                     ),
+                    ["useful arithmetic (GFLOP/s)", report["peak"]["useful_gflop_s"]],
+                    [
+                        "float64 matmul peak, this run (GFLOP/s)",
+                        report["peak"]["matmul_peak_gflop_s"],
+                    ],
+                    ["fraction of the peak", report["peak"]["fraction_of_peak"]],
                 ],
             ),
         ),
