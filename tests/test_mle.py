@@ -204,7 +204,8 @@ def test_online_estimates_are_causal_and_end_at_the_full_fit():
     x0, traj, data = _readings(system, -0.7, 0.12, 0.5, jax.random.PRNGKey(2))
     est = pushjax.MLEEstimator(system, PUSH, update_interval=0.02)
     guess = jnp.array([x0[0], 1.5, 0.0])
-    run = jax.jit(lambda d: pushjax.mle_estimate(est, d, guess))(data)
+    online = jax.jit(lambda d: pushjax.mle_estimate(est, d, guess))  # compiled once
+    run = online(data)
     fit = jax.jit(lambda d: pushjax.mle_fit(est, d, guess))(data)
     assert int(run.status) == 0
     np.testing.assert_allclose(run.states[-1], fit.states[-1], atol=1e-6)
@@ -212,7 +213,7 @@ def test_online_estimates_are_causal_and_end_at_the_full_fit():
     # Changing the readings after sample 100 leaves the estimates up to sample 99 alone
     # (the update at 80 predicts to 119; samples 80..99 come from it).
     later = data._replace(s=data.s.at[100:].add(0.3))
-    run2 = jax.jit(lambda d: pushjax.mle_estimate(est, d, guess))(later)
+    run2 = online(later)
     np.testing.assert_array_equal(run.states[:100], run2.states[:100])
     assert not np.allclose(run.states[-1], run2.states[-1])
 
@@ -250,13 +251,12 @@ def test_failed_solves_give_a_status_not_a_nan():
     assert int(run.flags) & int(pushjax.MLEStatus.FAILED)
     assert bool(jnp.all(jnp.isfinite(run.states)))
     est = pushjax.MLEEstimator(system, PUSH)
+    fit_fn = jax.jit(lambda d: pushjax.mle_fit(est, d, x0))  # one compile for both
     nan_data = data._replace(s=data.s.at[10].set(jnp.nan))
-    fit = jax.jit(lambda d: pushjax.mle_fit(est, d, x0))(nan_data)
+    fit = fit_fn(nan_data)
     assert int(fit.status) & int(pushjax.MLEStatus.FAILED)
     # The same NaN sample marked invalid is simply left out.
-    fit = jax.jit(lambda d: pushjax.mle_fit(est, d, x0))(
-        nan_data._replace(valid=nan_data.valid.at[10].set(False))
-    )
+    fit = fit_fn(nan_data._replace(valid=nan_data.valid.at[10].set(False)))
     assert int(fit.status) == 0 and bool(jnp.all(jnp.isfinite(fit.theta)))
 
 
