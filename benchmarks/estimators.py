@@ -266,28 +266,38 @@ def edge_confusion(trials_per_edge: int, duration: float = 1.5, noise: float = 0
 
 
 def plot(rows, path: Path):
+    """RMSE of û (top, with the Cramér–Rao bound) and of θ̂ (bottom) at 1.5 s against
+    the noise, in the a_F = 0, λ = 10 rows of each contact."""
     import matplotlib.figure
 
-    fig = matplotlib.figure.Figure(figsize=(10, 4), layout="constrained")
-    axes = fig.subplots(1, 2, sharey=True)
-    for ax, contact in zip(axes, ("frictionless", "rolling")):
+    fig = matplotlib.figure.Figure(figsize=(10, 7), layout="constrained")
+    axes = fig.subplots(2, 2, sharex=True, sharey="row")
+    for col, contact in enumerate(("frictionless", "rolling")):
         sel = [
             r for r in rows if r["contact"] == contact and r["a_F"] == 0.0 and r["lambda"] == 10.0
         ]
-        for name in sorted({r["estimator"] for r in sel}):
-            pts = sorted(
-                (r["noise"], r["rmse_u"]) for r in sel if r["estimator"] == name and r["rmse_u"]
-            )
-            if pts:
-                ax.loglog(*zip(*pts), "o-", label=LABELS.get(name, name))
-        bound = sorted({(r["noise"], r["crlb_u"]) for r in sel if r["crlb_u"]})
-        if bound:
-            ax.loglog(*zip(*bound), "k--", label="Cramér–Rao bound")
-        ax.set_title(f"{contact}, a_F = 0")
-        ax.set_xlabel("angle noise σ (deg)")
-        ax.grid(True, which="both", alpha=0.3)
-    axes[0].set_ylabel("RMSE of û at 1.5 s (cm)")
-    axes[0].legend()
+        for row, (key, label) in enumerate(
+            (("rmse_u", "RMSE of û at 1.5 s (cm)"), ("rmse_theta", "RMSE of θ̂ at 1.5 s (rad)"))
+        ):
+            ax = axes[row, col]
+            for name in sorted({r["estimator"] for r in sel}):
+                pts = sorted(
+                    (r["noise"], r[key]) for r in sel if r["estimator"] == name and r.get(key)
+                )
+                if pts:
+                    ax.loglog(*zip(*pts), "o-", label=LABELS.get(name, name))
+            if key == "rmse_u":
+                bound = sorted({(r["noise"], r["crlb_u"]) for r in sel if r["crlb_u"]})
+                if bound:
+                    ax.loglog(*zip(*bound), "k--", label="Cramér–Rao bound")
+                ax.set_title(f"{contact}, a_F = 0")
+            ax.grid(True, which="both", alpha=0.3)
+            if col == 0:
+                ax.set_ylabel(label)
+            if row == 1:
+                ax.set_xlabel("angle noise σ (deg)")
+    if axes[0, 0].get_legend_handles_labels()[0]:
+        axes[0, 0].legend()
     fig.savefig(path, dpi=120)
     return path
 
