@@ -8,9 +8,10 @@ half of the edge. Both frictionless (`contact_mu = 0`) and rolling (`contact_mu 
 contact are run.
 
 For each contact and each batch size N, `jax.vmap(pushjax.simulate)` runs under one
-`jax.jit`; we report the compile time and the throughput in simulated push-seconds per
-wall-second, counting only the time actually integrated (each trial up to its
-`end_time`: leaving the edge or separating ends a trial early).
+`jax.jit`, with the batch sharded over the machine's devices (on CPU, one JAX device
+per core: `jax_num_cpu_devices`); we report the compile time and the throughput in
+simulated push-seconds per wall-second, counting only the time actually integrated
+(each trial up to its `end_time`: leaving the edge or separating ends a trial early).
 
 The reference is `_scipy_reference.py`: the same reduced equations, a NumPy port of
 pushjax's support friction, `scipy.integrate.solve_ivp` with the same terminal events
@@ -51,8 +52,15 @@ import _pushjax_cli
 _pushjax_cli.configure_xla()
 
 import jax  # noqa: E402
+
+# One JAX CPU device per core, before JAX starts: the batch is sharded over them
+# (`_on_devices`), each device running its share on its own thread.
+jax.config.update("jax_num_cpu_devices", os.cpu_count() or 1)
+
 import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
+from jax.sharding import NamedSharding  # noqa: E402
+from jax.sharding import PartitionSpec as P  # noqa: E402
 
 import pushjax  # noqa: E402
 
@@ -142,6 +150,20 @@ def draw_initial_states(system, push, n: int, seed: int) -> np.ndarray:
     return states
 
 
+def _on_devices(states, devices=None):
+    """The batch of initial states on `devices` (default: all), sharded along the trial
+    axis when it splits evenly (else on the first device). On CPU the devices are the
+    cores: each runs its share of the vmapped batch on its own thread, which on 2
+    cores ran 2.9x the push-seconds per second of one device at N = 2000 (one device
+    spreads each small operation over both cores, at a cost that outweighs it)."""
+    devices = jax.devices() if devices is None else devices
+    x = jnp.asarray(states)
+    if len(devices) > 1 and x.shape[0] % len(devices) == 0:
+        mesh = jax.sharding.Mesh(np.array(devices), ("trials",))
+        return jax.device_put(x, NamedSharding(mesh, P("trials")))
+    return jax.device_put(x, devices[0])
+
+
 def batched_simulate(system, push, *, rtol, atol, num_samples, max_steps):
     """`jax.jit(jax.vmap(simulate))` over initial states; `rtol=None` makes tol traced."""
     if rtol is None:
@@ -173,6 +195,41 @@ def batched_simulate(system, push, *, rtol, atol, num_samples, max_steps):
         )
 
     return jax.jit(jax.vmap(one))
+
+
+def chunked_simulate(system, push, *, rtol, atol, num_samples, max_steps, chunk):
+    """`batched_simulate` sharded over all devices, each device running its share
+    `chunk` trials at a time (`jax.shard_map` of `jax.lax.map(..., batch_size=chunk)`).
+
+    A vmapped chunk waits for its slowest trial, and a large one streams its state
+    through memory at every step: on 2 cores, chunks of 500 ran N = 10⁴ at 1.5x the
+    push-seconds per second of the plain sharded vmap. The batch must split evenly
+    over the devices. (`check_vma=False`: diffrax's `error_if` branches do not carry
+    shard_map's varying-axis types.)
+    """
+
+    def one(x0):
+        return pushjax.simulate(
+            system,
+            push,
+            x0,
+            DURATION,
+            num_samples=num_samples,
+            rtol=rtol,
+            atol=atol,
+            max_steps=max_steps,
+        )
+
+    mesh = jax.sharding.Mesh(np.array(jax.devices()), ("trials",))
+    return jax.jit(
+        jax.shard_map(
+            lambda xs: jax.lax.map(one, xs, batch_size=chunk),
+            mesh=mesh,
+            in_specs=P("trials"),
+            out_specs=P("trials"),
+            check_vma=False,
+        )
+    )
 
 
 def u_error(ts, u, valid, end_time, ref):
@@ -267,12 +324,26 @@ def match_accuracy(name, system, push, states, args):
 
 # ------------------------------------------------------------------------------ timing
 def time_pushjax(name, system, push, states, tol, args):
-    x0 = jnp.asarray(states)
+    x0 = _on_devices(states)
     n = len(states)
-    fn = batched_simulate(
-        system, push, rtol=tol, atol=tol, num_samples=NUM_SAMPLES, max_steps=args.max_steps
-    )
-    log(f"{name}: pushjax N={n}: compiling")
+    ndev = len(jax.devices())
+    chunked = bool(args.chunk) and n % ndev == 0 and n >= ndev * args.chunk
+    if chunked:
+        fn = chunked_simulate(
+            system,
+            push,
+            rtol=tol,
+            atol=tol,
+            num_samples=NUM_SAMPLES,
+            max_steps=args.max_steps,
+            chunk=args.chunk,
+        )
+    else:
+        fn = batched_simulate(
+            system, push, rtol=tol, atol=tol, num_samples=NUM_SAMPLES, max_steps=args.max_steps
+        )
+    how = f"chunks of {args.chunk} per device" if chunked else "one vmapped batch"
+    log(f"{name}: pushjax N={n}: compiling ({how}, {ndev} devices)")
     t0 = time.perf_counter()
     compiled = fn.lower(x0).compile()
     compile_s = time.perf_counter() - t0
@@ -295,6 +366,7 @@ def time_pushjax(name, system, push, states, tol, args):
     wall, cpu = min(r[0] for r in runs), min(r[1] for r in runs)
     return {
         "N": n,
+        "chunk": args.chunk if chunked else None,
         "compile_s": compile_s,
         "temp_bytes": int(temp),
         "wall_s": wall,
@@ -354,6 +426,7 @@ def time_previous(rev, name, tol, sizes, args):
         f"--max-steps={args.max_steps}",
         f"--seed={args.seed}",
         f"--scipy-trials={args.scipy_trials}",
+        f"--chunk={args.chunk}",
     ]
     run = run_previous(rev, __file__, flags, "simulate.json")
     return {**run, "runs": run.pop("report")["contacts"][name]["pushjax"]}
@@ -469,11 +542,14 @@ def _inner_solves(system, push, tol):
 def profile(name, system, push, states, tol, args):
     """What bounds pushjax: friction cost, step counts, lane efficiency, loop overhead.
 
-    Times are CPU seconds (all threads) of one run after a warm-up run.
+    Times are CPU seconds (all threads) of one run after a warm-up run, on one device
+    (the lane-step costs); then the wall time on one device against the batch sharded
+    over all devices, as the timed runs run it, and the arithmetic of the latter as a
+    fraction of the float64 peak.
     """
 
     n = len(states)
-    x0 = jnp.asarray(states)
+    x0 = _on_devices(states, jax.devices()[:1])
     out = {"contact": name, "N": n, "tolerance": tol}
     log(f"profile {name}: friction cost per evaluation (CPU us)")
     out["friction_us_per_eval_batched_1000"] = _friction_costs(system, 1000)
@@ -517,9 +593,17 @@ def profile(name, system, push, states, tol, args):
     mode = pushjax.select_mode(system, x_one, v0, a0)
     field_flop = _peak.flops(lambda y: pushjax.mode_vector_field(system, mode, y, v0, a0)[0], x_one)
     peak = _peak.matmul_peak()
-    wall = _best_time(sim, x0, repeats=1)[0]
+    wall_one = _best_time(sim, x0, repeats=1)[0]
+    wall = _best_time(sim, _on_devices(states), repeats=1)[0]
+    log(
+        f"profile {name}: N={n}: {wall_one:.2f} s wall on one device, {wall:.2f} s sharded "
+        f"over {len(jax.devices())} devices ({wall_one / wall:.2f}x)"
+    )
     useful, fraction = _peak.fraction_of_peak(field_flop, 7 * steps.sum(), wall, peak)
     out.update(
+        wall_s_one_device=wall_one,
+        wall_s_sharded=wall,
+        devices=len(jax.devices()),
         field_flop_per_evaluation=field_flop,
         matmul_peak_gflop_s=peak / 1e9,
         useful_gflop_s=useful / 1e9,
@@ -619,6 +703,12 @@ def main(argv=None):
         help="simulate's max_steps in the timed runs (default 4096, simulate's own)",
     )
     parser.add_argument("--repeats", type=int, default=3, help="timed runs (N <= 1000)")
+    parser.add_argument(
+        "--chunk",
+        type=int,
+        default=500,
+        help="trials each device runs at a time (chunked_simulate); 0: one vmapped batch",
+    )
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--profile", action="store_true", help="measure what bounds pushjax")
     parser.add_argument("--profile-n", type=int, default=1000, help="batch size to profile")
@@ -659,6 +749,7 @@ def main(argv=None):
         "machine": {
             "platform": platform.platform(),
             "cpu_count": os.cpu_count(),
+            "devices": len(jax.devices()),
             "jax": jax.__version__,
             "jax_backend": jax.default_backend(),
             "pushjax": pushjax.__file__,
