@@ -164,36 +164,32 @@ def _on_devices(states, devices=None):
     return jax.device_put(x, devices[0])
 
 
-def batched_simulate(system, push, *, rtol, atol, num_samples, max_steps):
-    """`jax.jit(jax.vmap(simulate))` over initial states; `rtol=None` makes tol traced."""
-    if rtol is None:
+def _one_push(system, push, *, rtol, atol, num_samples, max_steps):
+    """`simulate` of one initial state (`one(x0)`); `rtol=None`: `one(x0, tol)`, the
+    tolerance traced (rtol = atol = tol)."""
 
-        def one(x0, tol):
-            return pushjax.simulate(
-                system,
-                push,
-                x0,
-                DURATION,
-                num_samples=num_samples,
-                rtol=tol,
-                atol=tol,
-                max_steps=max_steps,
-            )
-
-        return jax.jit(jax.vmap(one, in_axes=(0, None)))
-
-    def one(x0):
+    def one(x0, tol=None):
         return pushjax.simulate(
             system,
             push,
             x0,
             DURATION,
             num_samples=num_samples,
-            rtol=rtol,
-            atol=atol,
+            rtol=rtol if tol is None else tol,
+            atol=atol if tol is None else tol,
             max_steps=max_steps,
         )
 
+    return one
+
+
+def batched_simulate(system, push, *, rtol, atol, num_samples, max_steps):
+    """`jax.jit(jax.vmap(simulate))` over initial states; `rtol=None` makes tol traced."""
+    one = _one_push(
+        system, push, rtol=rtol, atol=atol, num_samples=num_samples, max_steps=max_steps
+    )
+    if rtol is None:
+        return jax.jit(jax.vmap(one, in_axes=(0, None)))
     return jax.jit(jax.vmap(one))
 
 
@@ -207,19 +203,9 @@ def chunked_simulate(system, push, *, rtol, atol, num_samples, max_steps, chunk)
     over the devices. (`check_vma=False`: diffrax's `error_if` branches do not carry
     shard_map's varying-axis types.)
     """
-
-    def one(x0):
-        return pushjax.simulate(
-            system,
-            push,
-            x0,
-            DURATION,
-            num_samples=num_samples,
-            rtol=rtol,
-            atol=atol,
-            max_steps=max_steps,
-        )
-
+    one = _one_push(
+        system, push, rtol=rtol, atol=atol, num_samples=num_samples, max_steps=max_steps
+    )
     mesh = jax.sharding.Mesh(np.array(jax.devices()), ("trials",))
     return jax.jit(
         jax.shard_map(
