@@ -550,9 +550,10 @@ def profile(name, system, push, states, tol, args):
         system, push, rtol=tol, atol=tol, num_samples=NUM_SAMPLES, max_steps=args.max_steps
     )
     inner = _inner_solves(system, push, tol)
+    one_device = _best_time(sim, x0, repeats=1)  # (wall, CPU) s on one device
     variants = {
         "pushjax": {
-            "simulate_cpu_s": _best_time(sim, x0, repeats=1)[1],
+            "simulate_cpu_s": one_device[1],
             "inner_solves_cpu_s": _best_time(inner, x0, repeats=1)[1],
         }
     }
@@ -579,7 +580,7 @@ def profile(name, system, push, states, tol, args):
     mode = pushjax.select_mode(system, x_one, v0, a0)
     field_flop = _peak.flops(lambda y: pushjax.mode_vector_field(system, mode, y, v0, a0)[0], x_one)
     peak = _peak.matmul_peak()
-    wall_one = _best_time(sim, x0, repeats=1)[0]
+    wall_one = one_device[0]
     wall = _best_time(sim, _on_devices(states), repeats=1)[0]
     log(
         f"profile {name}: N={n}: {wall_one:.2f} s wall on one device, {wall:.2f} s sharded "

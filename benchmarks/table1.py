@@ -106,34 +106,40 @@ def _simulated_seconds(results):
     return {c: float(np.sum(np.asarray(r.end_time))) for c, r in results.items()}
 
 
+def _single_state_fields(contact):
+    """Table 1's one-state functions of `contact` at a typical state: `(x, parts)`,
+    `parts` the plant's field, the friction jet and the GHO observer's RHS by name."""
+    config = pushjax.table1_config(contact)
+    push = pushjax.Push([0.0, 5.0], [[0.5, 0.0, 10.0]])
+    obs = pushjax.GHOObserver(config.system, push, 10.0)
+    x = jnp.asarray([math.pi / 2, 0.3, 0.5, -0.2][: config.order])
+    v_F, a_F = jnp.array([0.0, 6.0]), jnp.array([0.0, 10.0])
+    field = (
+        pushjax.frictionless_vector_field
+        if contact == "frictionless"
+        else pushjax.rolling_vector_field
+    )
+    parts = {
+        "plant_field": lambda y: field(config.system, y, v_F, a_F),
+        "friction_jet": lambda y: pushjax.friction_jet(
+            config.system, y[-1], 5.0 - y[1] * y[2], y[2]
+        ),
+        "observer_rhs": lambda y: pushjax.gho_vector_field(obs, 0.1, y, y[0] + 0.01),
+    }
+    return x, parts
+
+
 def _rhs_profile(n=512):
     """Seconds per evaluation (vmapped over n states) of the parts of one RHS."""
     out = {}
     for contact in ("frictionless", "rolling"):
-        config = pushjax.table1_config(contact)
-        push = pushjax.Push([0.0, 5.0], [[0.5, 0.0, 10.0]])
-        obs = pushjax.GHOObserver(config.system, push, 10.0)
-        m = config.order
+        x1, parts = _single_state_fields(contact)
         rng = np.random.default_rng(0)
-        x = np.tile(np.array([math.pi / 2, 0.3, 0.5, -0.2])[:m], (n, 1))
+        x = np.tile(np.asarray(x1), (n, 1))
         x = jnp.asarray(x + rng.normal(scale=0.1, size=x.shape))
-        v_F, a_F = jnp.array([0.0, 6.0]), jnp.array([0.0, 10.0])
-        if contact == "frictionless":
-            plant = jax.vmap(
-                lambda y: pushjax.frictionless_vector_field(config.system, y, v_F, a_F)
-            )
-        else:
-            plant = jax.vmap(lambda y: pushjax.rolling_vector_field(config.system, y, v_F, a_F))
-        parts = {
-            "plant_field": plant,
-            "friction_jet": jax.vmap(
-                lambda y: pushjax.friction_jet(config.system, y[-1], 5.0 - y[1] * y[2], y[2])
-            ),
-            "observer_rhs": jax.vmap(lambda y: pushjax.gho_vector_field(obs, 0.1, y, y[0] + 0.01)),
-        }
         timing = {}
         for name, fn in parts.items():
-            f = jax.jit(fn)
+            f = jax.jit(jax.vmap(fn))
             jax.block_until_ready(f(x))
             best = math.inf
             for _ in range(5):
@@ -153,18 +159,9 @@ def _flop_fraction(results, wall_s):
     """
     useful, per_eval = 0.0, {}
     for contact, result in results.items():
-        config = pushjax.table1_config(contact)
-        push = pushjax.Push([0.0, 5.0], [[0.5, 0.0, 10.0]])
-        obs = pushjax.GHOObserver(config.system, push, 10.0)
-        x = jnp.asarray([math.pi / 2, 0.3, 0.5, -0.2][: config.order])
-        v_F, a_F = jnp.array([0.0, 6.0]), jnp.array([0.0, 10.0])
-        field = (
-            pushjax.frictionless_vector_field
-            if contact == "frictionless"
-            else pushjax.rolling_vector_field
-        )
-        flop = _peak.flops(lambda y: field(config.system, y, v_F, a_F)[0], x) + _peak.flops(
-            lambda y: pushjax.gho_vector_field(obs, 0.1, y, y[0] + 0.01), x
+        x, parts = _single_state_fields(contact)
+        flop = _peak.flops(lambda y: parts["plant_field"](y)[0], x) + _peak.flops(
+            parts["observer_rhs"], x
         )
         per_eval[contact] = flop
         useful += flop * 6 * float(np.sum(np.asarray(result.num_steps)))
