@@ -7,17 +7,20 @@ starts at rest relative to the finger, at u₀ drawn uniformly (seeded) in the m
 half of the edge. Both frictionless (`contact_mu = 0`) and rolling (`contact_mu = inf`)
 contact are run.
 
-For each contact and each batch size N, `jax.vmap(pushjax.simulate)` runs under one
-`jax.jit`, with the batch sharded over the machine's devices (on CPU, one JAX device
-per core: `jax_num_cpu_devices`); we report the compile time and the throughput in
-simulated push-seconds per wall-second, counting only the time actually integrated
-(each trial up to its `end_time`: leaving the edge or separating ends a trial early).
+For each contact and each batch size N, `pushjax.simulate_batch` runs the batch
+sharded over the machine's devices (on CPU, one JAX device per core:
+`jax_num_cpu_devices`), each device `--chunk` trials at a time (`--chunk 0`: one
+`jax.jit(jax.vmap(pushjax.simulate))` of the sharded batch); we report the compile
+time and the throughput in simulated push-seconds per wall-second, counting only the
+time actually integrated (each trial up to its `end_time`: leaving the edge or
+separating ends a trial early).
 
 The reference is `_scipy_reference.py`: the same reduced equations, a NumPy port of
 pushjax's support friction, `scipy.integrate.solve_ivp` with the same terminal events
 (contact leaving the edge, separation) and the same segments. SciPy runs on a subset
 of the trials (its cost per push does not depend on N); its throughput is a rate, so
-it is comparable with pushjax's at every N.
+it is comparable with pushjax's at every N. Its fastest method runs twice, before and
+after pushjax, and the ratios use both runs together (each run's ratio is logged too).
 
 Matched accuracy: against a high-accuracy reference solve (SciPy DOP853,
 rtol = atol = 1e-13), each code's error is `max |u - u_ref|` over 301 samples of a
@@ -193,31 +196,6 @@ def batched_simulate(system, push, *, rtol, atol, num_samples, max_steps):
     return jax.jit(jax.vmap(one))
 
 
-def chunked_simulate(system, push, *, rtol, atol, num_samples, max_steps, chunk):
-    """`batched_simulate` sharded over all devices, each device running its share
-    `chunk` trials at a time (`jax.shard_map` of `jax.lax.map(..., batch_size=chunk)`).
-
-    A vmapped chunk waits for its slowest trial, and a large one streams its state
-    through memory at every step: on 2 cores, chunks of 500 ran N = 10⁴ at 1.5x the
-    push-seconds per second of the plain sharded vmap. The batch must split evenly
-    over the devices. (`check_vma=False`: diffrax's `error_if` branches do not carry
-    shard_map's varying-axis types.)
-    """
-    one = _one_push(
-        system, push, rtol=rtol, atol=atol, num_samples=num_samples, max_steps=max_steps
-    )
-    mesh = jax.sharding.Mesh(np.array(jax.devices()), ("trials",))
-    return jax.jit(
-        jax.shard_map(
-            lambda xs: jax.lax.map(one, xs, batch_size=chunk),
-            mesh=mesh,
-            in_specs=P("trials"),
-            out_specs=P("trials"),
-            check_vma=False,
-        )
-    )
-
-
 def u_error(ts, u, valid, end_time, ref):
     """`max |u - u_ref|` over the samples before both trajectories ended."""
     from _scipy_reference import dense_u
@@ -310,51 +288,69 @@ def match_accuracy(name, system, push, states, args):
 
 # ------------------------------------------------------------------------------ timing
 def time_pushjax(name, system, push, states, tol, args):
-    x0 = _on_devices(states)
+    """Time pushjax on `states`: `pushjax.simulate_batch` (sharded over the devices,
+    `--chunk` trials at a time) where this version has it and `--chunk` is set, else
+    `jax.jit(jax.vmap(simulate))` of the batch sharded over the devices.
+
+    simulate_batch compiles on its first call, so its compile time is that call's wall
+    time less the fastest run's."""
     n = len(states)
     ndev = len(jax.devices())
-    chunked = bool(args.chunk) and n % ndev == 0 and n >= ndev * args.chunk
-    if chunked:
-        fn = chunked_simulate(
-            system,
-            push,
-            rtol=tol,
-            atol=tol,
-            num_samples=NUM_SAMPLES,
-            max_steps=args.max_steps,
-            chunk=args.chunk,
-        )
+    library = bool(args.chunk) and hasattr(pushjax, "simulate_batch")
+    repeats = args.repeats if n <= 1000 else 1
+    runs = []
+
+    def timed(fn, *a):
+        w0, c0 = clocks()
+        out = jax.block_until_ready(fn(*a))
+        w1, c1 = clocks()
+        return out, (w1 - w0, c1 - c0)
+
+    if library:
+        log(f"{name}: pushjax N={n}: simulate_batch, chunks of {args.chunk}, {ndev} devices")
+
+        def fn(x0):
+            return pushjax.simulate_batch(
+                system,
+                push,
+                x0,
+                DURATION,
+                num_samples=NUM_SAMPLES,
+                rtol=tol,
+                atol=tol,
+                max_steps=args.max_steps,
+                chunk=args.chunk,
+            )
+
+        x0 = np.asarray(states)
+        _, first = timed(fn, x0)
+        temp = None
     else:
         fn = batched_simulate(
             system, push, rtol=tol, atol=tol, num_samples=NUM_SAMPLES, max_steps=args.max_steps
         )
-    how = f"chunks of {args.chunk} per device" if chunked else "one vmapped batch"
-    log(f"{name}: pushjax N={n}: compiling ({how}, {ndev} devices)")
-    t0 = time.perf_counter()
-    compiled = fn.lower(x0).compile()
-    compile_s = time.perf_counter() - t0
-    temp = compiled.memory_analysis().temp_size_in_bytes
-    log(f"{name}: pushjax N={n}: compiled in {compile_s:.1f} s, {temp / 1e9:.2f} GB temporaries")
-    repeats = args.repeats if n <= 1000 else 1
-    runs = []
+        x0 = _on_devices(states)
+        log(f"{name}: pushjax N={n}: compiling (one vmapped batch, {ndev} devices)")
+        t0 = time.perf_counter()
+        fn = fn.lower(x0).compile()
+        first = (time.perf_counter() - t0, None)
+        temp = int(fn.memory_analysis().temp_size_in_bytes)
     for k in range(repeats):
-        w0, c0 = clocks()
-        traj = jax.block_until_ready(compiled(x0))
-        w1, c1 = clocks()
-        runs.append((w1 - w0, c1 - c0))
-        log(
-            f"{name}: pushjax N={n}: run {k + 1}/{repeats}: {runs[-1][0]:.3f} s wall, "
-            f"{runs[-1][1]:.3f} s CPU"
-        )
+        traj, run = timed(fn, x0)
+        runs.append(run)
+        log(f"{name}: pushjax N={n}: run {k + 1}/{repeats}: {run[0]:.3f} s wall, {run[1]:.3f} CPU")
+    wall, cpu = min(r[0] for r in runs), min(r[1] for r in runs)
+    compile_s = first[0] - wall if library else first[0]
+    log(f"{name}: pushjax N={n}: compiled in {compile_s:.1f} s")
     end = np.asarray(traj.end_time)
     outcome = np.asarray(traj.outcome)
     push_seconds = float(end.sum())
-    wall, cpu = min(r[0] for r in runs), min(r[1] for r in runs)
     return {
         "N": n,
-        "chunk": args.chunk if chunked else None,
+        "how": "simulate_batch" if library else "vmap",
+        "chunk": args.chunk if library else None,
         "compile_s": compile_s,
-        "temp_bytes": int(temp),
+        "temp_bytes": temp,
         "wall_s": wall,
         "cpu_s": cpu,
         "runs_wall_cpu_s": runs,
@@ -396,6 +392,18 @@ def time_scipy(name, system, push, states, tol, method):
         "cpu_us_per_rhs_eval": 1e6 * cpu / float(np.sum(nfev)),
         "outcomes": {pushjax.Outcome(k).label: int(c) for k, c in enumerate(np.bincount(outcomes))},
     }
+
+
+def _combined(before: dict, after: dict) -> dict:
+    """Two `time_scipy` runs of the same trials as one: their times and push-seconds
+    summed, with each run's throughput kept (`throughput_runs`)."""
+    out = dict(before)
+    for key in ("trials", "wall_s", "cpu_s", "push_seconds"):
+        out[key] = before[key] + after[key]
+    out["throughput"] = out["push_seconds"] / out["wall_s"]
+    out["throughput_cpu"] = out["push_seconds"] / out["cpu_s"]
+    out["throughput_runs"] = [before["throughput"], after["throughput"]]
+    return out
 
 
 def time_previous(rev, name, tol, sizes, args):
@@ -529,9 +537,9 @@ def profile(name, system, push, states, tol, args):
     """What bounds pushjax: friction cost, step counts, lane efficiency, loop overhead.
 
     Times are CPU seconds (all threads) of one run after a warm-up run, on one device
-    (the lane-step costs); then the wall time on one device against the batch sharded
-    over all devices, as the timed runs run it, and the arithmetic of the latter as a
-    fraction of the float64 peak.
+    (the lane-step costs); then the wall time on one device against the vmapped batch
+    sharded over all devices and against `pushjax.simulate_batch` (as the timed runs
+    run it), and the arithmetic of the last as a fraction of the float64 peak.
     """
 
     n = len(states)
@@ -581,15 +589,33 @@ def profile(name, system, push, states, tol, args):
     field_flop = _peak.flops(lambda y: pushjax.mode_vector_field(system, mode, y, v0, a0)[0], x_one)
     peak = _peak.matmul_peak()
     wall_one = one_device[0]
-    wall = _best_time(sim, _on_devices(states), repeats=1)[0]
+    wall_vmap = _best_time(sim, _on_devices(states), repeats=1)[0]
+
+    def batch(x):
+        return pushjax.simulate_batch(
+            system,
+            push,
+            x,
+            DURATION,
+            num_samples=NUM_SAMPLES,
+            rtol=tol,
+            atol=tol,
+            max_steps=args.max_steps,
+            chunk=args.chunk or None,
+        )
+
+    jax.block_until_ready(batch(np.asarray(states)))  # compiles
+    wall = _best_time(batch, np.asarray(states), repeats=1)[0]
     log(
-        f"profile {name}: N={n}: {wall_one:.2f} s wall on one device, {wall:.2f} s sharded "
-        f"over {len(jax.devices())} devices ({wall_one / wall:.2f}x)"
+        f"profile {name}: N={n}: {wall_vmap:.2f} s wall for the vmap sharded over "
+        f"{len(jax.devices())} devices, {wall:.2f} s for simulate_batch (chunk "
+        f"{args.chunk or None}): {wall_one / wall:.2f}x one device"
     )
     useful, fraction = _peak.fraction_of_peak(field_flop, 7 * steps.sum(), wall, peak)
     out.update(
         wall_s_one_device=wall_one,
-        wall_s_sharded=wall,
+        wall_s_sharded=wall_vmap,
+        wall_s_simulate_batch=wall,
         devices=len(jax.devices()),
         field_flop_per_evaluation=field_flop,
         matmul_peak_gflop_s=peak / 1e9,
@@ -615,6 +641,11 @@ def profile(name, system, push, states, tol, args):
 
 
 # ------------------------------------------------------------------------------ report
+def _gb(nbytes) -> str:
+    """Bytes as GB for the table; "-" where not measured (simulate_batch's runs)."""
+    return "-" if nbytes is None else f"{nbytes / 1e9:.2f}"
+
+
 def table(results) -> str:
     lines = []
     for name, res in results["contacts"].items():
@@ -634,6 +665,13 @@ def table(results) -> str:
                 f"max|d t_end| {e['end_time_error']:.1e} s) on {r['trials']} trials: "
                 f"{r['throughput']:.2f} push-s/s wall, {r['throughput_cpu']:.2f} per CPU-s; "
                 f"{r['mean_nfev']:.0f} RHS evals/trial, {r['cpu_us_per_rhs_eval']:.0f} CPU us each"
+                + (
+                    " (runs before and after pushjax: "
+                    + ", ".join(f"{x:.2f}" for x in r["throughput_runs"])
+                    + " push-s/s)"
+                    if "throughput_runs" in r
+                    else ""
+                )
             )
         lines.append(
             f"  {'N':>6} {'compile s':>9} {'temp GB':>7} {'wall s':>8} {'CPU s':>8} "
@@ -643,7 +681,7 @@ def table(results) -> str:
         for r in res["pushjax"]:
             outcomes = ", ".join(f"{k} {v}" for k, v in r["outcomes"].items() if v)
             lines.append(
-                f"  {r['N']:>6} {r['compile_s']:>9.1f} {r['temp_bytes'] / 1e9:>7.2f} "
+                f"  {r['N']:>6} {r['compile_s']:>9.1f} {_gb(r.get('temp_bytes')):>7} "
                 f"{r['wall_s']:>8.3f} {r['cpu_s']:>8.3f} {r['push_seconds']:>8.1f} "
                 f"{r['throughput']:>9.1f} {r['throughput_cpu']:>8.1f} "
                 f"{r['throughput'] / best['throughput']:>8.1f} "
@@ -694,7 +732,8 @@ def main(argv=None):
         "--chunk",
         type=int,
         default=500,
-        help="trials each device runs at a time (chunked_simulate); 0: one vmapped batch",
+        help="trials each device runs at a time (pushjax.simulate_batch's chunk); 0: one "
+        "vmapped batch (jax.vmap(simulate), sharded)",
     )
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--profile", action="store_true", help="measure what bounds pushjax")
@@ -780,12 +819,26 @@ def main(argv=None):
         best = max(res["scipy"].values(), key=lambda r: r["throughput_cpu"])
         tol = acc["chosen_tolerance"]["pushjax"]
         for n in sizes:
-            r = time_pushjax(name, system, push, states[:n], tol, args)
-            res["pushjax"].append(r)
+            res["pushjax"].append(time_pushjax(name, system, push, states[:n], tol, args))
+        # SciPy's rate drifts with the machine (2x between runs here): time its best
+        # method again after pushjax, and compare with both runs together.
+        before = best
+        after = time_scipy(
+            name, system, push, states[: args.scipy_trials], before["tolerance"], before["method"]
+        )
+        best = _combined(before, after)
+        res["scipy"][best["method"]] = best
+        log(
+            f"{name}: SciPy {best['method']}: {before['throughput']:.2f} push-s/s before "
+            f"pushjax, {after['throughput']:.2f} after"
+        )
+        for r in res["pushjax"]:
             log(
-                f"{name}: pushjax N={n}: compile {r['compile_s']:.1f} s, "
+                f"{name}: pushjax N={r['N']}: compile {r['compile_s']:.1f} s, "
                 f"{r['throughput']:.1f} push-s/s wall = "
-                f"{r['throughput'] / best['throughput']:.1f}x SciPy {best['method']}, "
+                f"{r['throughput'] / best['throughput']:.1f}x SciPy {best['method']} "
+                f"({r['throughput'] / before['throughput']:.1f}x-"
+                f"{r['throughput'] / after['throughput']:.1f}x of each run), "
                 f"{r['throughput_cpu']:.1f} per CPU-s = "
                 f"{r['throughput_cpu'] / best['throughput_cpu']:.1f}x"
             )

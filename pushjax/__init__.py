@@ -36,6 +36,7 @@ from ._simulation import Outcome as Outcome
 from ._simulation import Trajectory as Trajectory
 from ._simulation import held_sample as held_sample
 from ._simulation import simulate as simulate
+from ._simulation import simulate_batch as simulate_batch
 from ._simulation import stack as stack
 
 # isort: split

@@ -8,7 +8,13 @@ The world frame has the contact normal n (finger centre → contact) pointing no
 `phi = pi/2`, so `n = (0, 1)` and `T = J n = (-1, 0)`.
 """
 
+import json
 import logging
+import os
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
 
 import equinox as eqx
 import jax
@@ -134,9 +140,10 @@ def _batch(system, trials, names):
     return _run_batch(system, pushes, states, DURATION)
 
 
-def _check_batch(system, trials, solo, names):
-    """Right outcomes, no NaN anywhere, and every lane equal to its solo run."""
-    batch = _batch(system, trials, names)
+def _check_batch(system, trials, solo, names, batch=None):
+    """Right outcomes, no NaN anywhere, and every lane equal to its solo run (of
+    `batch`, default the vmapped batch of `names`)."""
+    batch = _batch(system, trials, names) if batch is None else batch
     assert [Outcome(int(o)) for o in batch.outcome] == [EXPECTED[n] for n in names]
     assert _all_finite(batch)
     for i, name in enumerate(names):
@@ -236,6 +243,85 @@ def test_batch_with_invalid_and_separating_lanes(system, trials, solo):
 def test_batch_with_a_lane_leaving_the_edge(system, trials, solo):
     """Lane 4 slides off the edge mid-step while its neighbours go on."""
     _check_batch(system, trials, solo, WITH_EDGE)
+
+
+# The trials of one push (`simulate_batch` runs one push from many states).
+ONE_PUSH = ["spinning", "gentle", "nan state", "near the end", "sliding off"]
+
+
+def test_simulate_batch_equals_solo_runs(system, trials, solo):
+    """`simulate_batch` in chunks of 2 (3 chunks, the last padded by one copy of the
+    last state): each trial equals its solo run, outcomes and all, and the padding is
+    gone from the result."""
+    states = jnp.stack([trials[name][1] for name in ONE_PUSH])
+    batch = pushjax.simulate_batch(
+        system, CONSTANT, states, DURATION, num_samples=NUM_SAMPLES, chunk=2
+    )
+    assert batch.outcome.shape == (len(ONE_PUSH),)
+    _check_batch(system, trials, solo, ONE_PUSH, batch)
+
+
+@pytest.mark.parametrize(
+    "states, chunk, message",
+    [
+        (np.zeros(4), "auto", r"states0: must have shape \(N, 4\).*got \(4,\)"),
+        (np.zeros((0, 4)), "auto", r"states0: must have shape \(N, 4\)"),
+        (np.zeros((3, 3)), "auto", r"got \(3, 3\)"),
+        (np.zeros((3, 4)), 0, r"chunk: must be a positive integer, None or 'auto', got 0"),
+        (np.zeros((3, 4)), True, r"chunk: .* got True"),
+        (np.zeros((3, 4)), "big", r"chunk: .* got 'big'"),
+    ],
+)
+def test_simulate_batch_bad_input(system, states, chunk, message):
+    with pytest.raises(pushjax.InputError, match=message):
+        pushjax.simulate_batch(system, CONSTANT, states, DURATION, chunk=chunk)
+
+
+_SHARDED = textwrap.dedent(
+    """
+    import json, sys
+    import jax, jax.numpy as jnp, numpy as np
+    import pushjax
+    sys.path.insert(0, {tests!r})
+    import test_simulate_batch as t
+    assert len(jax.devices()) == 2, jax.devices()
+    system = t._system()
+    states = jnp.stack([
+        pushjax.initial_state(system, t.CONSTANT, u, t.PHI, None, w)
+        for u, w in [(-0.4, 0.5), (1.0, 0.0), (2.0, 0.0), (0.3, -0.2), (-0.5, 0.1)]
+    ])
+    run = lambda **kw: pushjax.simulate_batch(
+        system, t.CONSTANT, states, t.DURATION, num_samples=t.NUM_SAMPLES, **kw)
+    sharded = run(chunk=2)
+    vmapped = jax.jit(jax.vmap(lambda x: pushjax.simulate(
+        system, t.CONSTANT, x, t.DURATION, num_samples=t.NUM_SAMPLES)))(states)
+    diff = [np.max(np.abs(np.asarray(a, float) - np.asarray(b, float)))
+            for a, b in zip(jax.tree.leaves(sharded), jax.tree.leaves(vmapped))]
+    print(json.dumps({{
+        "shards": len(sharded.u.sharding.device_set),
+        "outcomes": [np.asarray(r.outcome).tolist() for r in (sharded, vmapped)],
+        "max_diff": float(max(diff)),
+    }}))
+    """
+)
+
+
+def test_simulate_batch_sharded_over_two_devices_equals_vmap():
+    """On 2 CPU devices (a fresh process), 5 trials in chunks of 2 (2 chunks per device,
+    3 copies of padding) equal `jax.jit(jax.vmap(simulate))` of the same states."""
+    flags = f"{os.environ.get('XLA_FLAGS', '')} --xla_force_host_platform_device_count=2"
+    env = dict(os.environ, XLA_FLAGS=flags.strip())
+    code = _SHARDED.format(tests=str(Path(__file__).parent))
+    out = subprocess.run(
+        [sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=900
+    )
+    assert out.returncode == 0, out.stderr[-3000:]
+    doc = json.loads(out.stdout.strip().splitlines()[-1])
+    assert doc["shards"] == 2
+    sharded, vmapped = doc["outcomes"]
+    assert sharded == vmapped
+    assert all(o == int(Outcome.COMPLETED) for o in vmapped)
+    assert doc["max_diff"] <= 1e-9
 
 
 def test_push_that_brings_the_object_to_rest(system):

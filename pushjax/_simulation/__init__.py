@@ -3,9 +3,11 @@
 Modules by concept: `_trajectory` (what a push returns), `_events` (the conditions
 that end or switch a mode, and their root finder), `_solve` (the one fixed-mode plant
 solve, shared with the observers and estimators), `_simulate` (the segment loop),
-`_batch` (stacking trials) and `_hold` (sample-and-hold of a measured signal).
+`_batch` (stacking trials, and `simulate` over a batch of initial states, sharded)
+and `_hold` (sample-and-hold of a measured signal).
 """
 
+from ._batch import simulate_batch as simulate_batch
 from ._batch import stack as stack
 from ._hold import held_sample as held_sample
 from ._simulate import simulate as simulate
