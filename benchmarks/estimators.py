@@ -16,7 +16,8 @@ every estimator; the GHO with its damped inverse), at each sensor noise σ (degr
 
 Then the targets of issue 10 at 0.5° (mle: ≥ 29 of 30 valid plants converged in every
 row; RMSE ≤ 1.25 × CRLB; coverage 90–98%), the real-time factor of one on-line MLE run
-on one core (1.5 s of data at 2000 Hz, divided by its compute time), and the unknown
+(1.5 s of data at 2000 Hz, divided by its compute time) with `online="refit"` and
+`"linearised"` (run under `taskset -c 0` for one core), and the unknown
 edge: a confusion matrix of `pushjax.mle_edge_bank` over random trials on every
 pushable edge of `TABLE1_HEPTAGON` (`--edge-trials` per edge, pushes of
 `--edge-duration` s, default 1.5: the target is the edge "by 1.5 s"), with the
@@ -170,8 +171,10 @@ def targets(rows):
     return out
 
 
-def real_time_factor(noise: float = 0.5):
-    """Data time over compute time of one on-line MLE run (1.5 s at 2000 Hz), one core."""
+def real_time_factor(noise: float = 0.5, online: str = "refit", repeats: int = 3):
+    """Data time over compute time of one on-line MLE run (1.5 s at 2000 Hz), the best
+    of `repeats` runs after compiling, with `MLEEstimator(online=online)`. Run under
+    `taskset -c 0` for one core; `cores` says how many this process may use."""
     system = pushjax.table1_system("frictionless")
     push = pushjax.Push([0.0, 5.0], [[0.5, 0.0, 10.0]])
     x0 = pushjax.initial_state(system, push, contact=1.0, normal_angle=math.pi / 2)
@@ -180,21 +183,28 @@ def real_time_factor(noise: float = 0.5):
     traj = pushjax.simulate(system, push, x0, 1.5, num_samples=times.shape[0])
     s = pushjax.measure_angles(sensor, 1.0, traj.s, jax.random.PRNGKey(0))
     data = pushjax.MLEData(times, s, traj.valid)
-    est = pushjax.MLEEstimator(system, push, noise=noise)
+    est = pushjax.MLEEstimator(system, push, noise=noise, online=online)
     run = jax.jit(lambda d: pushjax.mle_estimate(est, d, x0.at[1].set(-1.0)))
     start = time.perf_counter()
     jax.block_until_ready(run(data))
     compile_s = time.perf_counter() - start
-    start = time.perf_counter()
-    out = jax.block_until_ready(run(data))
-    run_s = time.perf_counter() - start
+    times_s = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        out = jax.block_until_ready(run(data))
+        times_s.append(time.perf_counter() - start)
+    run_s = min(times_s)
     return {
+        "online": online,
+        "cores": len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else None,
         "data_s": 1.5,
         "compile_s": compile_s,
         "run_s": run_s,
+        "runs_s": times_s,
         "real_time_factor": 1.5 / run_s,
         "model_solves": int(out.num_steps),
         "final_error_u": float(abs(out.states[-1, 1] - traj.u[-1])),
+        "final_std_u": float(out.std[-1, 1]),
     }
 
 
@@ -319,7 +329,11 @@ def main(argv=None):
 
     rows, cost = run_noise_levels(args, estimators)
     goals = targets(rows)
-    rtf = real_time_factor() if "mle" in estimators else None
+    rtf = (
+        [real_time_factor(online=mode) for mode in ("refit", "linearised")]
+        if "mle" in estimators
+        else None
+    )
     edges = edge_confusion(args.edge_trials, args.edge_duration) if args.edge_trials > 0 else None
 
     header = [
@@ -361,8 +375,8 @@ def main(argv=None):
     lines.append("")
     lines.append("cost per trial (s): " + json.dumps(cost))
     lines.append("targets at 0.5° (mle): " + json.dumps(goals, indent=1))
-    if rtf:
-        lines.append("real-time factor (one core, one run): " + json.dumps(rtf))
+    for r in rtf or []:
+        lines.append(f"real-time factor (online={r['online']}): " + json.dumps(r))
     if edges:
         lines.append("edge bank: " + json.dumps(edges))
     text = "\n".join(lines)

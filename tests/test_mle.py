@@ -218,6 +218,47 @@ def test_online_estimates_are_causal_and_end_at_the_full_fit():
     assert not np.allclose(run.states[-1], run2.states[-1])
 
 
+def test_linearised_online_is_causal_ends_near_the_full_fit_and_reports_failures():
+    """`online="linearised"` on the readings of the refit test above: the last estimate
+    is one Gauss–Newton step from an estimate linearised at the second update, so it
+    equals the all-samples fit (an independent solve: `mle_fit`'s restart and 20 LM
+    steps) to well below its standard error; its intervals are the fit's; the estimates are
+    causal; a NaN reading spoils only the updates from its sample on; and starved
+    solves give a status, never a NaN."""
+    system = _system("rolling")
+    x0, traj, data = _readings(system, -0.7, 0.12, 0.5, jax.random.PRNGKey(2))
+    guess = jnp.array([x0[0], 1.5, 0.0])
+    fit = jax.jit(lambda d: pushjax.mle_fit(pushjax.MLEEstimator(system, PUSH), d, guess))(data)
+
+    def run_with(**options):
+        est = pushjax.MLEEstimator(
+            system, PUSH, update_interval=0.02, online="linearised", **options
+        )
+        return jax.jit(lambda d: pushjax.mle_estimate(est, d, guess))
+
+    online = run_with()  # compiled once for the three data sets
+    run = online(data)
+    assert int(run.status) == 0
+    std = np.asarray(fit.states_std[-1])
+    # Within 1% of a standard error (a GN step from 0.04 s of data: 0.2% here).
+    assert np.all(np.abs(np.asarray(run.states[-1] - fit.states[-1])) < 1e-2 * std)
+    np.testing.assert_allclose(run.std[-1], fit.states_std[-1], rtol=1e-2)
+    theta_std = np.asarray(fit.theta_std)
+    assert np.all(np.abs(np.asarray(run.details.theta - fit.theta)) < 1e-2 * theta_std)
+    # Readings changed after sample 100 leave the estimates up to sample 99 alone.
+    later = online(data._replace(s=data.s.at[100:].add(0.3)))
+    np.testing.assert_array_equal(run.states[:100], later.states[:100])
+    assert not np.allclose(run.states[-1], later.states[-1])
+    # A NaN reading at sample 150 (update 3 covers 120..159): earlier updates stand.
+    bad = online(data._replace(s=data.s.at[150].set(jnp.nan)))
+    np.testing.assert_array_equal(run.states[:120], bad.states[:120])
+    assert int(bad.flags) & int(pushjax.MLEStatus.FAILED)
+    assert bool(jnp.all(jnp.isfinite(bad.states)))
+    starved = run_with(max_steps=2)(data)
+    assert int(starved.status) & int(pushjax.EstimatorStatus.FAILED)
+    assert bool(jnp.all(jnp.isfinite(starved.states)))
+
+
 def test_bad_input_is_a_clear_error():
     system = _system("frictionless")
     with pytest.raises(pushjax.InputError, match="mle.noise"):
@@ -230,6 +271,8 @@ def test_bad_input_is_a_clear_error():
         pushjax.MLEEstimator(system, PUSH, initial="guess")
     with pytest.raises(pushjax.InputError, match="mle.contact"):
         pushjax.MLEEstimator(system, PUSH, contact="sticky")
+    with pytest.raises(pushjax.InputError, match="mle.online: must be one of"):
+        pushjax.MLEEstimator(system, PUSH, online="fast")
     # Finite contact friction is Coulomb contact (sliding and sticking), not an error.
     coulomb = pushjax.PushSystem(pushjax.PAPER_HEPTAGON, contact_mu=0.2)
     assert pushjax.MLEEstimator(coulomb, PUSH).contact == "coulomb"

@@ -78,8 +78,18 @@ sensitivities from the same forward-mode pass. The Cramér–Rao bound of the sa
 is the same formula at the true $\theta$ (`mle_information`).
 
 **Online use** (`mle_estimate`). Updates every `update_interval` seconds use the
-samples so far, each a few steps warm-started from the previous solution (with its
-damping); restarts run at the first update, at updates $2^k$, and at the last one.
+samples so far. With `online="refit"` (default) each is a few steps warm-started
+from the previous solution (with its damping); restarts run at the first update, at
+updates $2^k$, and at the last one. With `online="linearised"` the model is
+linearised at θ_lin (one forward-mode solve) at updates $2^k - 1$ up to half the
+data and at the last, and every update is the Gauss–Newton step from θ_lin on the
+running sums $H_k = \sum_{i \le j_k} J_i^\top J_i$, $b_k = \sum_{i \le j_k}
+J_i^\top r_i$ of the samples so far, $\hat\theta_k = \theta_\text{lin} - H_k^{-1}b_k$
+(projected), with covariance $H_k^{-1}$ and states $x_\text{lin} +
+S(\hat\theta_k - \theta_\text{lin})$; the first `LINEARISED_RESTARTS`
+linearisations start from the lowest cost of the restart grid and the previous
+estimate (the recursive Gauss–Newton of Bell, "The iterated Kalman smoother as a
+Gauss–Newton method", SIAM J. Optim. 1994, re-linearised on a doubling schedule).
 The estimate between two updates is the model run from the earlier update's
 solution, so the estimate at $t$ uses only the samples up to $t$. Before the first
 update it is the model run from the initial estimate. The updates are one
@@ -122,7 +132,7 @@ from .._simulation._solve import solve_fixed_mode
 from .._simulation._trajectory import Outcome
 from .._types import Array
 from ._base import AbstractEstimator, EstimatorRun, EstimatorStatus, full_state, positive_number
-from ._least_squares import projected_levenberg_marquardt
+from ._least_squares import marquardt_step, projected_levenberg_marquardt
 
 __all__ = [
     "EdgeBank",
@@ -141,6 +151,14 @@ __all__ = [
 ]
 
 INITIALS = ("rest", "full")
+#: How the on-line updates fit (`MLEEstimator.online`, module docs "Online use").
+ONLINE = ("refit", "linearised")
+#: The linearised updates restart (grid and steps) at their first this many
+#: re-linearisations (updates 0, 1 and 3), on the samples up to the third of them.
+LINEARISED_RESTARTS = 3
+#: The Marquardt damping of a linearised update (dimensionless, `marquardt_step`): it
+#: only keeps an early, nearly singular information matrix from giving a wild step.
+LINEARISED_DAMPING = 1e-9
 MEASUREMENTS = ("angle", "force", "both")
 #: The losses of a residual and their default scales k (in σ): 95% efficiency at the
 #: Gaussian (Huber 1964; Holland and Welsch 1977).
@@ -214,6 +232,11 @@ class MLEEstimator(AbstractEstimator):
       that 6 steps do not descend);
       `starts`: grid points of $u_0$ evenly spaced on the edge, whose costs a restart
       compares before refining the lowest local minima (default 12).
+    - `online`: how `mle_estimate` updates (module docs, "Online use"): `"refit"`
+      (default: each update fits the samples so far by Levenberg–Marquardt steps from
+      t = 0) or `"linearised"` (each update is one Gauss–Newton step from a
+      linearisation re-computed at updates 0, 1, 3, 7, …: one model solve per
+      re-linearisation, about 20x less compute on Table 1's 1.5 s pushes).
     - `damping`: λ of a restart's first step (default 1).
     - `omega_bound`: $|\omega_0|$ bound for `initial="full"`, rad/s (default 20).
     - `edges`: None (default: the contact edge is `system.edge`, known), `"auto"`
@@ -260,6 +283,7 @@ class MLEEstimator(AbstractEstimator):
     edges: tuple | None = eqx.field(static=True)
     loss: str = eqx.field(static=True)
     loss_scale: float | None = eqx.field(static=True)
+    online: str = eqx.field(static=True)
 
     def __init__(
         self,
@@ -288,6 +312,7 @@ class MLEEstimator(AbstractEstimator):
         loss: str = "gaussian",
         loss_scale: float | None = None,
         offset_prior=None,
+        online: str = "refit",
     ):
         self.system = system
         self.push = push
@@ -350,6 +375,9 @@ class MLEEstimator(AbstractEstimator):
                     f"std > 0; got {offset_prior!r}"
                 )
             self.offset_prior = jnp.asarray(prior)
+        if online not in ONLINE:
+            raise InputError(f"mle.online: must be one of {ONLINE}, got {online!r}")
+        self.online = online
         if loss not in LOSSES:
             raise InputError(f"mle.loss: must be one of {tuple(LOSSES)}, got {loss!r}")
         self.loss = loss
@@ -718,6 +746,22 @@ def _starts(est: MLEEstimator, data: MLEData, theta: Array) -> Array:
 REFINED_MINIMA = 2
 
 
+def _profiled_cost(est, data, mask, t1, q) -> Array:
+    """χ² at θ = `q` of the samples where `mask`, with a constant shift of the angle
+    readings profiled out (inf if the solve fails): a restart grid's cost.
+
+    The grid's s₀ is the first reading, off by the noise: that shifts the whole
+    trajectory, and costs as much as a wrong u₀.
+    """
+    r, (_, ok) = _residual(est, q, data, mask, t1)
+    if est.measurement != "force":
+        K = data.times.shape[0]
+        use = mask & data.valid
+        mean = jnp.sum(r[:K]) / jnp.maximum(jnp.sum(use), 1)
+        r = r.at[:K].set(jnp.where(use, r[:K] - mean, 0.0))
+    return jnp.where(ok & jnp.all(jnp.isfinite(r)), jnp.sum(r**2), jnp.inf)
+
+
 def _restart(est, data, mask, t1, theta, iterations) -> tuple[_Fit, Array]:
     """A restart: the cost on the grid of `_starts` (vmapped, no derivatives), then
     `iterations` steps from the grid's `REFINED_MINIMA` lowest local minima in
@@ -728,19 +772,7 @@ def _restart(est, data, mask, t1, theta, iterations) -> tuple[_Fit, Array]:
     """
     starts = _starts(est, data, theta)
     grid = starts[:-1]
-
-    def cost(q):
-        r, (_, ok) = _residual(est, q, data, mask, t1)
-        if est.measurement != "force":
-            # s₀ is the first reading, off by the noise: that shifts the whole
-            # trajectory, and costs as much as a wrong u₀. Profile the shift out.
-            K = data.times.shape[0]
-            use = mask & data.valid
-            mean = jnp.sum(r[:K]) / jnp.maximum(jnp.sum(use), 1)
-            r = r.at[:K].set(jnp.where(use, r[:K] - mean, 0.0))
-        return jnp.where(ok & jnp.all(jnp.isfinite(r)), jnp.sum(r**2), jnp.inf)
-
-    grid_cost = jax.vmap(cost)(grid)
+    grid_cost = jax.vmap(lambda q: _profiled_cost(est, data, mask, t1, q))(grid)
     # Local minima in u₀, along each row of one s₀ shift.
     rows = grid_cost.reshape(-1, est.starts)
     edge = jnp.full((rows.shape[0], 1), jnp.inf)
@@ -764,7 +796,11 @@ def _covariance(jacobian: Array) -> tuple[Array, Array]:
 
     A singular JᵀJ gives Σ = inf everywhere (no bound on what is not seen).
     """
-    H = jacobian.T @ jacobian
+    return _inverse_information(jacobian.T @ jacobian)
+
+
+def _inverse_information(H: Array) -> tuple[Array, Array]:
+    """`_covariance` from the information H = JᵀJ `(P, P)` itself."""
     # Scaled to unit diagonal first, so that the test does not depend on the units of
     # the unknowns (dyn against cm); a zero column (an unknown not seen) is singular.
     d = jnp.diag(H)
@@ -789,12 +825,17 @@ def _state_std(sensitivity: Array, cov: Array) -> Array:
 
 
 def _fit_status(est: MLEEstimator, fit: _Fit, singular) -> Array:
+    return _status(est, fit.theta, fit.ok, singular)
+
+
+def _status(est: MLEEstimator, theta: Array, ok, singular) -> Array:
+    """`MLEStatus` flags of an estimate θ (module docs, "Status")."""
     sys = est.system
-    u0 = fit.theta[1]
+    u0 = theta[1]
     at_bound = (u0 <= sys.u_lo) | (u0 >= sys.u_hi)
     flags = jnp.where(at_bound, int(MLEStatus.AT_BOUND), 0)
     flags = flags | jnp.where(singular, int(MLEStatus.ILL_CONDITIONED), 0)
-    return jnp.where(fit.ok, flags, int(MLEStatus.FAILED)).astype(jnp.int32)
+    return jnp.where(ok, flags, int(MLEStatus.FAILED)).astype(jnp.int32)
 
 
 class MLEFit(NamedTuple):
@@ -844,11 +885,16 @@ def _pose(est: MLEEstimator, times, states, sensitivity, cov):
 
 def _log_evidence(est: MLEEstimator, fit: _Fit, cov: Array, singular) -> Array:
     """The Laplace log-evidence of a fit (see `mle_edge_bank`); -inf if it failed."""
+    return _laplace_log_evidence(est, fit.cost, fit.ok, cov, singular)
+
+
+def _laplace_log_evidence(est: MLEEstimator, cost, ok, cov: Array, singular) -> Array:
+    """`_log_evidence` of a χ² `cost` and covariance `cov` `(P, P)`."""
     length = est.system.u_hi - est.system.u_lo
-    P = fit.theta.shape[0]
+    P = cov.shape[0]
     _, logdet = jnp.linalg.slogdet(jnp.where(singular, jnp.eye(P), cov))
-    log_z = -0.5 * fit.cost + 0.5 * P * jnp.log(2 * jnp.pi) + 0.5 * logdet - jnp.log(length)
-    return jnp.where(fit.ok & ~singular, log_z, -jnp.inf)
+    log_z = -0.5 * cost + 0.5 * P * jnp.log(2 * jnp.pi) + 0.5 * logdet - jnp.log(length)
+    return jnp.where(ok & ~singular, log_z, -jnp.inf)
 
 
 def mle_fit(est: MLEEstimator, data: MLEData, estimate0: Array) -> MLEFit:
@@ -1023,7 +1069,7 @@ def mle_estimate(est: MLEEstimator, data: MLEData, estimate0: Array) -> Estimato
     data = _as_data(data)
     if est.edges is not None:
         return _bank_estimate(est, data)
-    return _online(est, data, estimate0)
+    return _online_run(est, data, estimate0)
 
 
 def _online(est: MLEEstimator, data: MLEData, estimate0: Array) -> EstimatorRun:
@@ -1032,7 +1078,7 @@ def _online(est: MLEEstimator, data: MLEData, estimate0: Array) -> EstimatorRun:
     idx = update_indices(est, K)
     U = idx.shape[0]
     step = est.update_interval
-    restart = np.array([k == 0 or k == U - 1 or (k + 1) & k == 0 for k in range(U)])
+    restart = np.isin(np.arange(U), _restart_updates(U))
     x0 = _finite_start(est, estimate0)
     theta0 = initial_theta(est, x0)
     sample = jnp.arange(K)
@@ -1114,6 +1160,183 @@ def _online(est: MLEEstimator, data: MLEData, estimate0: Array) -> EstimatorRun:
     )
 
 
+def _online_run(est: MLEEstimator, data: MLEData, estimate0: Array) -> EstimatorRun:
+    """`mle_estimate` on the known edge `est.system.edge`, updated as `est.online` says."""
+    if est.online == "linearised":
+        return _linearised(est, data, estimate0)
+    return _online(est, data, estimate0)
+
+
+def _restart_updates(num_updates: int) -> np.ndarray:
+    """The on-line updates that restart (refit) or re-linearise (linearised): the first,
+    those numbered 2ᵏ − 1 and the last (static)."""
+    U = num_updates
+    return np.array([k for k in range(U) if k == 0 or k == U - 1 or (k + 1) & k == 0])
+
+
+def _residual_samples(est: MLEEstimator, K: int) -> np.ndarray:
+    """The sample index of each entry of `_residual`'s r (static): angle readings one per
+    sample, force readings two, and -1 for the prior's (always counted)."""
+    parts = []
+    if est.measurement in ("angle", "both"):
+        parts.append(np.arange(K))
+    if est.measurement in ("force", "both"):
+        parts.append(np.repeat(np.arange(K), 2))
+    if est.offset_prior is not None:
+        parts.append(np.full(2, -1))
+    return np.concatenate(parts)
+
+
+def _linearisation(est: MLEEstimator, data: MLEData, theta: Array, t1):
+    """The model linearised at θ: `(r, J, states, sensitivity, ok)`, the whitened
+    residuals of every sample `(M,)` (0 where invalid) and their Jacobian `(M, P)`, the states
+    `(K, 4)` and their sensitivities `(K, 4, P)`, solved on `[0, t1]` (one forward-mode
+    pass through one solve)."""
+    mask = jnp.ones(data.times.shape[0], bool)
+
+    def f(q):
+        r, (states, ok) = _residual(est, q, data, mask, t1)
+        return (r, states), (r, states, ok)
+
+    (J, S), (r, states, ok) = jax.jacfwd(f, has_aux=True)(theta)
+    # Only the solve decides `ok`: a non-finite reading spoils the updates from its
+    # sample on (through the cumulative sums), never the earlier ones.
+    ok = ok & jnp.all(jnp.isfinite(states)) & jnp.all(jnp.isfinite(S))
+    return r, jnp.where(ok, J, 0.0), states, jnp.where(ok, S, 0.0), ok
+
+
+def _linearised(est: MLEEstimator, data: MLEData, estimate0: Array) -> EstimatorRun:
+    r"""`mle_estimate` by linearised updates (`online="linearised"`; module docs).
+
+    At the re-linearisation updates (updates 2ᵏ − 1 up to half the data, and the last)
+    θ_lin is the latest estimate (at the first `LINEARISED_RESTARTS` of them, the
+    lowest cost of it and a restart's grid, on the data up to the third of them), and
+    one forward-mode solve gives the
+    residuals $r_i$ and Jacobian $J_i$ of every sample at θ_lin, up to the horizon of
+    the next re-linearisation. Each update k until then is the Gauss–Newton step
+    $\hat	heta_k = 	heta_	ext{lin} - H_k^{-1} b_k$ with
+    $H_k = \sum_{i \le j_k} J_i^	op J_i$, $b_k = \sum_{i \le j_k} J_i^	op r_i$
+    (cumulative sums; a tiny Marquardt damping keeps an early, nearly singular $H_k$
+    finite), projected into the box, and its covariance is $H_k^{-1}$. Its states are
+    the linearised model $x_	ext{lin}(t) + S(t)(\hat	heta_k - 	heta_	ext{lin})$.
+    """
+    K = data.times.shape[0]
+    idx = update_indices(est, K)
+    U = idx.shape[0]
+    step = est.update_interval
+    levels = np.array([k for k in _restart_updates(U) if 2 * k <= U - 1 or k == U - 1])
+    ends = np.append(levels[1:], U)
+    restarts = min(LINEARISED_RESTARTS, levels.size)
+    prefix_len = int(min(K, idx[levels[restarts - 1]] + step + 1))
+    prefix = MLEData(*(None if a is None else a[:prefix_len] for a in data))
+    samples_of = jnp.asarray(_residual_samples(est, K))
+    sample = jnp.arange(K)
+    idx_j = jnp.asarray(idx)
+    which = jnp.searchsorted(idx_j, sample, side="right") - 1  # the update of each sample
+    x0 = _finite_start(est, estimate0)
+    theta0 = initial_theta(est, x0)
+    P = theta0.shape[0]
+
+    def restart(theta, j0):
+        # The lowest of the grid's and θ's costs (vmapped, no derivatives); the
+        # re-linearisation's Gauss–Newton step then refines it.
+        mask = jnp.arange(prefix_len) <= j0
+        t1 = prefix.times[jnp.minimum(j0 + step, prefix_len - 1)]
+        points = _starts(est, prefix, theta)
+        cost = jax.vmap(lambda q: _profiled_cost(est, prefix, mask, t1, q))(points)
+        best = jnp.argmin(jnp.where(jnp.isnan(cost), jnp.inf, cost))
+        return jnp.where(jnp.isfinite(cost[best]), points[best], theta)
+
+    def level(carry, xs):
+        theta, out = carry
+        number, k0, k1 = xs
+        theta_lin = jax.lax.cond(number < restarts, restart, lambda t, _: t, theta, idx_j[k0])
+        horizon = jnp.minimum(idx_j[k1 - 1] + step, K - 1)
+        r, J, states, S, ok = _linearisation(est, data, theta_lin, data.times[horizon])
+        # Per-sample sums of JᵀJ, Jᵀr and r², then cumulative: H_k, b_k, c_k at each update.
+        seg = samples_of + 1
+        H = jnp.cumsum(jax.ops.segment_sum(J[:, :, None] * J[:, None, :], seg, K + 1), axis=0)
+        b = jnp.cumsum(jax.ops.segment_sum(J * r[:, None], seg, K + 1), axis=0)
+        c = jnp.cumsum(jax.ops.segment_sum(r * r, seg, K + 1), axis=0)
+        H, b, c = H[idx_j + 1], b[idx_j + 1], c[idx_j + 1]
+        steps = jax.vmap(lambda h, g: marquardt_step(h, g, LINEARISED_DAMPING))(H, b)
+        thetas = jax.vmap(lambda d: _project(est, theta_lin + d))(steps)
+        delta = thetas - theta_lin
+        cost = c + 2.0 * jnp.einsum("up,up->u", b, delta)
+        cost = cost + jnp.einsum("up,upq,uq->u", delta, H, delta)
+        cov, singular = jax.vmap(_inverse_information)(H)
+        good = ok & jnp.all(jnp.isfinite(thetas), axis=1) & jnp.isfinite(cost)
+        mine = (jnp.arange(U) >= k0) & (jnp.arange(U) < k1)
+        # A failed re-linearisation keeps the estimate it started from.
+        thetas = jnp.where(good[:, None], thetas, theta_lin)
+        delta = jnp.where(good[:, None], delta, 0.0)
+        theta_std = jnp.where(
+            good[:, None],
+            jnp.sqrt(jnp.diagonal(jnp.where(singular[:, None, None], jnp.inf, cov), 0, 1, 2)),
+            jnp.inf,
+        )
+        status = jax.vmap(lambda t, g, sg: _status(est, t, g, sg))(thetas, good, singular)
+        log_z = jax.vmap(lambda cst, g, cv, sg: _laplace_log_evidence(est, cst, g, cv, sg))(
+            cost, good, cov, singular
+        )
+        u = jnp.maximum(which, 0)
+        covered = (which >= k0) & (which < k1)
+        x = states + jnp.einsum("kip,kp->ki", S, delta[u])
+        std = jax.vmap(_state_std)(S, cov[u])
+        std = jnp.where(good[u][:, None], std, jnp.inf)
+        new = dict(
+            states=jnp.where(covered[:, None], x, out["states"]),
+            std=jnp.where(covered[:, None], std, out["std"]),
+            theta=jnp.where(mine[:, None], thetas, out["theta"]),
+            theta_std=jnp.where(mine[:, None], theta_std, out["theta_std"]),
+            cost=jnp.where(mine, jnp.where(good, cost, jnp.inf), out["cost"]),
+            log_z=jnp.where(mine, log_z, out["log_z"]),
+            status=jnp.where(mine, status, out["status"]),
+            ok=jnp.where(mine, good, out["ok"]),
+        )
+        return (thetas[k1 - 1], new), None
+
+    out0 = dict(
+        states=jnp.zeros((K, 4)),
+        std=jnp.full((K, 4), jnp.inf),
+        theta=jnp.zeros((U, P)),
+        theta_std=jnp.full((U, P), jnp.inf),
+        cost=jnp.full(U, jnp.inf),
+        log_z=jnp.full(U, -jnp.inf),
+        status=jnp.zeros(U, jnp.int32),
+        ok=jnp.zeros(U, bool),
+    )
+    xs = (jnp.arange(levels.size), jnp.asarray(levels), jnp.asarray(ends))
+    (_, out), _ = jax.lax.scan(level, (theta0, out0), xs)
+    # The prior: the model run from the initial estimate, before the first update.
+    prior_states, _, _, _, prior_ok = _model(est, theta0, data.times, data.times[idx[0]])
+    before = (which < 0)[:, None]
+    states = jnp.where(before, prior_states, out["states"])
+    std = jnp.where(before, jnp.inf, out["std"])
+    any_failed = ~jnp.all(out["ok"]) | ~prior_ok
+    flags = out["status"][-1] | jnp.where(any_failed, int(MLEStatus.FAILED), 0)
+    finite = jnp.all(jnp.isfinite(states))
+    states = jnp.where(finite, states, 0.0)
+    failed = any_failed | ~finite
+    per_restart = _s0_shifts(est).shape[0] * est.starts + 1
+    return EstimatorRun(
+        states=states,
+        status=jnp.where(failed, int(EstimatorStatus.FAILED), 0).astype(jnp.int32),
+        flags=(flags | jnp.where(failed, int(MLEStatus.FAILED), 0)).astype(jnp.int32),
+        num_steps=jnp.asarray(levels.size + restarts * per_restart + 1, jnp.int32),
+        details=MLEDetails(
+            theta=out["theta"][-1],
+            theta_std=out["theta_std"][-1],
+            update_index=idx_j,
+            update_theta=out["theta"],
+            update_cost=out["cost"],
+            update_log_evidence=out["log_z"],
+            update_status=out["status"],
+        ),
+        std=std,
+    )
+
+
 def _posterior(log_z: Array) -> Array:
     """Softmax of log-evidences over the leading axis; uniform if none is finite."""
     finite = jnp.isfinite(log_z)
@@ -1129,9 +1352,9 @@ def _bank_estimate(est: MLEEstimator, data: MLEData) -> EstimatorRun:
     """The on-line edge bank (see `mle_estimate`)."""
     index = jnp.asarray(est.edges)
     start = jnp.full(est.order, jnp.nan)  # at rest mid-edge (`_finite_start`)
-    runs = jax.vmap(lambda e: _online(eqx.tree_at(lambda x: x.system.edge, est, e), data, start))(
-        index
-    )
+    runs = jax.vmap(
+        lambda e: _online_run(eqx.tree_at(lambda x: x.system.edge, est, e), data, start)
+    )(index)
     probabilities = _posterior(runs.details.update_log_evidence)  # (E, U)
     best = jnp.argmax(probabilities, axis=0)  # (U,)
     idx = runs.details.update_index[0]
