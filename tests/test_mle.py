@@ -129,6 +129,26 @@ def test_sensitivities_and_covariance_against_finite_differences():
     np.testing.assert_allclose(fit.covariance, np.linalg.inv(H), rtol=0.05)
 
 
+def test_s0_prior_pins_s0_and_conditions_the_rest():
+    """An independent s₀ (`s0_prior`, std 1e-6 cm) 0.001 cm from the free fit's: the
+    fit takes s₀ there, and u₀ follows the Gaussian conditioning of the free fit's
+    Laplace posterior: mean û₀ + Σ_us/Σ_ss (m − ŝ₀), variance Σ_uu − Σ_us²/Σ_ss."""
+    system = _system("frictionless")
+    x0, _, data = _readings(system, 0.8, 0.3, 0.5, jax.random.PRNGKey(4))
+    free = jax.jit(lambda d: pushjax.mle_fit(pushjax.MLEEstimator(system, PUSH), d, x0))(data)
+    m = float(free.theta[0]) + 1e-3
+    est = pushjax.MLEEstimator(system, PUSH, s0_prior=(m, 1e-6))
+    pinned = jax.jit(lambda d: pushjax.mle_fit(est, d, x0))(data)
+    assert int(pinned.status) == 0
+    assert abs(float(pinned.theta[0]) - m) < 1e-5
+    cov = np.asarray(free.covariance)
+    cond_var = cov[1, 1] - cov[0, 1] ** 2 / cov[0, 0]
+    cond_mean = float(free.theta[1]) + cov[0, 1] / cov[0, 0] * (m - float(free.theta[0]))
+    assert abs(float(pinned.theta[1]) - cond_mean) < 0.05 * np.sqrt(cond_var)
+    np.testing.assert_allclose(float(pinned.theta_std[1]) ** 2, cond_var, rtol=0.02)
+    assert float(pinned.theta_std[0]) < 1.01e-6
+
+
 def test_intervals_cover_the_truth_at_their_rate():
     system = _system("frictionless")
     est = pushjax.MLEEstimator(system, PUSH)
@@ -273,6 +293,9 @@ def test_bad_input_is_a_clear_error():
         pushjax.MLEEstimator(system, PUSH, contact="sticky")
     with pytest.raises(pushjax.InputError, match="mle.online: must be one of"):
         pushjax.MLEEstimator(system, PUSH, online="fast")
+    for prior in ((1.0, 0.0), (1.0,), (np.nan, 0.1), "near"):
+        with pytest.raises(pushjax.InputError, match="mle.s0_prior: must be"):
+            pushjax.MLEEstimator(system, PUSH, s0_prior=prior)
     # Finite contact friction is Coulomb contact (sliding and sticking), not an error.
     coulomb = pushjax.PushSystem(pushjax.PAPER_HEPTAGON, contact_mu=0.2)
     assert pushjax.MLEEstimator(coulomb, PUSH).contact == "coulomb"

@@ -249,6 +249,12 @@ class MLEEstimator(AbstractEstimator):
       They enter the likelihood as two Gaussian residuals $(b - m)/\sigma_m$ (with
       `fit` containing `"force_offset"`); without them, an offset along the push is
       confounded with the support friction that sets the force's size.
+    - `s0_prior`: None (default: $s_0$ is fitted from the readings alone) or
+      `(mean, std)`, cm: an independent measurement of the initial contact $s_0$
+      (e.g. from a camera, or the contact taken as measured: a tiny `std` pins $s_0$
+      to `mean`). It enters the likelihood as one Gaussian residual
+      $(s_0 - m)/\sigma_m$. Taking $s_0$ as the first angle reading would discard
+      information: the fit's $s_0$ is far more precise than one reading ($r\sigma$).
     - `loss`: `"gaussian"` (default), `"huber"` or `"cauchy"` (module docs, "Robust
       losses"); `loss_scale`: its k, in units of σ (default 1.345 for Huber, 2.3849
       for Cauchy).
@@ -280,6 +286,7 @@ class MLEEstimator(AbstractEstimator):
     atol: float = eqx.field(static=True)
     max_steps: int = eqx.field(static=True)
     offset_prior: Array | None
+    s0_prior: Array | None
     edges: tuple | None = eqx.field(static=True)
     loss: str = eqx.field(static=True)
     loss_scale: float | None = eqx.field(static=True)
@@ -312,6 +319,7 @@ class MLEEstimator(AbstractEstimator):
         loss: str = "gaussian",
         loss_scale: float | None = None,
         offset_prior=None,
+        s0_prior=None,
         online: str = "refit",
     ):
         self.system = system
@@ -375,6 +383,18 @@ class MLEEstimator(AbstractEstimator):
                     f"std > 0; got {offset_prior!r}"
                 )
             self.offset_prior = jnp.asarray(prior)
+        if s0_prior is None:
+            self.s0_prior = None
+        else:
+            try:
+                s0p = np.asarray(s0_prior, dtype=float)
+            except (TypeError, ValueError):
+                s0p = np.full((1,), np.nan)
+            if s0p.shape != (2,) or not np.isfinite(s0p).all() or not s0p[1] > 0:
+                raise InputError(
+                    f"mle.s0_prior: must be (mean, std) in cm, finite, std > 0; got {s0_prior!r}"
+                )
+            self.s0_prior = jnp.asarray(s0p)
         if online not in ONLINE:
             raise InputError(f"mle.online: must be one of {ONLINE}, got {online!r}")
         self.online = online
@@ -634,6 +654,8 @@ def _residual(est: MLEEstimator, theta: Array, data: MLEData, mask: Array, t1):
         r.append(jnp.where(use, whitened, 0.0).reshape(-1))
     if est.offset_prior is not None:
         r.append((parts["force_offset"] - est.offset_prior[0]) / est.offset_prior[1])
+    if est.s0_prior is not None:
+        r.append(((theta[0] - est.s0_prior[0]) / est.s0_prior[1])[None])
     return jnp.concatenate(r), (states, ok)
 
 
@@ -719,8 +741,9 @@ def _starts(est: MLEEstimator, data: MLEData, theta: Array) -> Array:
     """Restart points `(S·starts + 1, P)`: `u₀` evenly spaced on the edge for each of
     the S shifts of `s₀` (`_s0_shifts`), then `theta`.
 
-    The grid's `s₀` is the first valid reading less the offset (the contact is seen),
-    shifted, and its other unknowns `theta`'s; a `"full"` grid point starts at rest.
+    The grid's `s₀` is the first valid reading less the offset (the contact is seen;
+    with an `s0_prior` more precise than one reading, the prior's mean), shifted, and
+    its other unknowns `theta`'s; a `"full"` grid point starts at rest.
     """
     sys = est.system
     u_grid = sys.u_lo + (sys.u_hi - sys.u_lo) * (jnp.arange(est.starts) + 0.5) / est.starts
@@ -729,6 +752,10 @@ def _starts(est: MLEEstimator, data: MLEData, theta: Array) -> Array:
     s_first = jnp.where(jnp.isfinite(s_first), s_first, theta[0])
     if "offset" in est.fit:
         s_first = s_first - sys.finger_radius * jnp.deg2rad(_unpack(est, theta)["offset"])
+    if est.s0_prior is not None:
+        # The prior's mean where it is more precise than one reading.
+        reading_std = sys.finger_radius * jnp.deg2rad(est.noise)
+        s_first = jnp.where(est.s0_prior[1] < reading_std, est.s0_prior[0], s_first)
 
     def start(shift, u):
         s0 = s_first + shift
@@ -976,6 +1003,8 @@ def _num_residuals(est: MLEEstimator, data: MLEData) -> Array:
         count = count + 2 * jnp.sum(raw_valid)
     if est.offset_prior is not None:
         count = count + 2
+    if est.s0_prior is not None:
+        count = count + 1
     return count
 
 
@@ -1176,7 +1205,7 @@ def _restart_updates(num_updates: int) -> np.ndarray:
 
 def _residual_samples(est: MLEEstimator, K: int) -> np.ndarray:
     """The sample index of each entry of `_residual`'s r (static): angle readings one per
-    sample, force readings two, and -1 for the prior's (always counted)."""
+    sample, force readings two, and -1 for the priors' (always counted)."""
     parts = []
     if est.measurement in ("angle", "both"):
         parts.append(np.arange(K))
@@ -1184,6 +1213,8 @@ def _residual_samples(est: MLEEstimator, K: int) -> np.ndarray:
         parts.append(np.repeat(np.arange(K), 2))
     if est.offset_prior is not None:
         parts.append(np.full(2, -1))
+    if est.s0_prior is not None:
+        parts.append(np.full(1, -1))
     return np.concatenate(parts)
 
 
