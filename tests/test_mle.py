@@ -129,6 +129,25 @@ def test_sensitivities_and_covariance_against_finite_differences():
     np.testing.assert_allclose(fit.covariance, np.linalg.inv(H), rtol=0.05)
 
 
+def test_linearised_online_updates_coulomb_contact():
+    """Coulomb contact (μ_c = 0.3, `pushjax.simulate` inside the model) updated on-line
+    by linearisation: no failure, finite estimates, and the last estimate within 1% of
+    a standard error of the all-samples fit (`mle_fit`: a restart and 20 LM steps)."""
+    system = pushjax.PushSystem(
+        pushjax.PAPER_HEPTAGON, finger_radius=1.0, support_mu=0.3, contact_mu=0.3
+    )
+    x0, _, data = _readings(system, 0.6, 0.15, 0.5, jax.random.PRNGKey(6))
+    est = pushjax.MLEEstimator(system, PUSH, update_interval=0.025, online="linearised")
+    assert est.contact == "coulomb"
+    guess = x0.at[1].set(1.5)
+    run = jax.jit(lambda d: pushjax.mle_estimate(est, d, guess))(data)
+    fit = jax.jit(lambda d: pushjax.mle_fit(est, d, guess))(data)
+    assert int(run.status) == 0 and int(fit.status) == 0
+    assert bool(jnp.all(jnp.isfinite(run.states)))
+    std = np.asarray(fit.states_std[-1])
+    assert np.all(np.abs(np.asarray(run.states[-1] - fit.states[-1])) < 1e-2 * std)
+
+
 def test_s0_prior_pins_s0_and_conditions_the_rest():
     """An independent s₀ (`s0_prior`, std 1e-6 cm) 0.001 cm from the free fit's: the
     fit takes s₀ there, and u₀ follows the Gaussian conditioning of the free fit's

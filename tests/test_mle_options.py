@@ -55,10 +55,10 @@ def test_bad_options_are_named(system, options, expected):
         pushjax.MLEEstimator(system, PUSH, **options)
 
 
-def test_online_updates_refuse_coulomb_contact():
+def test_refit_online_updates_refuse_coulomb_contact():
     est = pushjax.MLEEstimator(_system(0.2), PUSH)
     data = pushjax.MLEData(jnp.linspace(0, 0.1, 11), jnp.zeros(11), jnp.ones(11, bool))
-    with pytest.raises(pushjax.InputError, match="on-line updates"):
+    with pytest.raises(pushjax.InputError, match="refit on-line updates.*online='linearised'"):
         pushjax.mle_estimate(est, data, jnp.zeros(4))
 
 

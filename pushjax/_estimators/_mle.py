@@ -213,8 +213,9 @@ class MLEEstimator(AbstractEstimator):
     - `contact`: `"frictionless"`, `"rolling"` or `"coulomb"` (default: from
       `system.contact_mu`: 0 frictionless, inf rolling, otherwise Coulomb). Coulomb
       contact runs `pushjax.simulate` (sliding, sticking and their switches) and
-      supports the all-samples fits (`mle_fit`, `mle_edge_bank`), not the on-line
-      updates; its data must be sampled uniformly from t = 0.
+      supports the all-samples fits (`mle_fit`, `mle_edge_bank`) and the linearised
+      on-line updates (`online="linearised"`), not the refit ones; its data must be
+      sampled uniformly from t = 0.
     - `initial`: `"rest"` (default; unknowns $s_0, u_0$) or `"full"` (the whole $x_0$).
     - `fit`: extra unknowns, a tuple of names from `PARAMETERS` (default none).
     - `measurement`: `"angle"` (default: the contact readings $\tilde s$), `"force"`
@@ -1090,10 +1091,11 @@ def mle_estimate(est: MLEEstimator, data: MLEData, estimate0: Array) -> Estimato
     update, plus `FAILED` if any update failed), and `MLEDetails`. Pure and
     single-sample: vmap it over trials.
     """
-    if est.contact == "coulomb":
+    if est.contact == "coulomb" and est.online == "refit":
         raise InputError(
-            "mle.contact: the on-line updates need contact 'frictionless' or 'rolling'; "
-            "fit Coulomb contact with pushjax.mle_fit or pushjax.mle_edge_bank"
+            "mle.contact: the refit on-line updates need contact 'frictionless' or "
+            "'rolling'; update Coulomb contact with online='linearised', or fit it with "
+            "pushjax.mle_fit or pushjax.mle_edge_bank"
         )
     data = _as_data(data)
     if est.edges is not None:
@@ -1268,11 +1270,17 @@ def _linearised(est: MLEEstimator, data: MLEData, estimate0: Array) -> Estimator
     theta0 = initial_theta(est, x0)
     P = theta0.shape[0]
 
+    coulomb = est.contact == "coulomb"
+
+    def horizon_time(times, h):
+        # Coulomb contact simulates on the data's own grid, to its end (`_model`).
+        return times[-1] if coulomb else times[h]
+
     def restart(theta, j0):
         # The lowest of the grid's and θ's costs (vmapped, no derivatives); the
         # re-linearisation's Gauss–Newton step then refines it.
         mask = jnp.arange(prefix_len) <= j0
-        t1 = prefix.times[jnp.minimum(j0 + step, prefix_len - 1)]
+        t1 = horizon_time(prefix.times, jnp.minimum(j0 + step, prefix_len - 1))
         points = _starts(est, prefix, theta)
         cost = jax.vmap(lambda q: _profiled_cost(est, prefix, mask, t1, q))(points)
         best = jnp.argmin(jnp.where(jnp.isnan(cost), jnp.inf, cost))
@@ -1282,8 +1290,8 @@ def _linearised(est: MLEEstimator, data: MLEData, estimate0: Array) -> Estimator
         theta, out = carry
         number, k0, k1 = xs
         theta_lin = jax.lax.cond(number < restarts, restart, lambda t, _: t, theta, idx_j[k0])
-        horizon = jnp.minimum(idx_j[k1 - 1] + step, K - 1)
-        r, J, states, S, ok = _linearisation(est, data, theta_lin, data.times[horizon])
+        t1 = horizon_time(data.times, jnp.minimum(idx_j[k1 - 1] + step, K - 1))
+        r, J, states, S, ok = _linearisation(est, data, theta_lin, t1)
         # Per-sample sums of JᵀJ, Jᵀr and r², then cumulative: H_k, b_k, c_k at each update.
         seg = samples_of + 1
         H = jnp.cumsum(jax.ops.segment_sum(J[:, :, None] * J[:, None, :], seg, K + 1), axis=0)
@@ -1340,7 +1348,9 @@ def _linearised(est: MLEEstimator, data: MLEData, estimate0: Array) -> Estimator
     xs = (jnp.arange(levels.size), jnp.asarray(levels), jnp.asarray(ends))
     (_, out), _ = jax.lax.scan(level, (theta0, out0), xs)
     # The prior: the model run from the initial estimate, before the first update.
-    prior_states, _, _, _, prior_ok = _model(est, theta0, data.times, data.times[idx[0]])
+    prior_states, _, _, _, prior_ok = _model(
+        est, theta0, data.times, horizon_time(data.times, idx[0])
+    )
     before = (which < 0)[:, None]
     states = jnp.where(before, prior_states, out["states"])
     std = jnp.where(before, jnp.inf, out["std"])
