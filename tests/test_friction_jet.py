@@ -1,12 +1,14 @@
 """The friction jet against nested automatic differentiation of `contact_friction`.
 
 The jet's near-field branch differentiates the closed form in the instantaneous centre
-and chains through c = Jv/ω by hand; its far-field branch takes the moment expansion's
-derivatives in P = iωR/V as bilinear forms of the power vectors and chains through
-P(v, ω) on their quadratic model. The reference is plain `jax.jacfwd` (twice) through
-`pushjax.contact_friction`, i.e. through `support_friction` as the plant uses it; the
-far branch is also checked against a dense fan Gauss rule differentiated node by node
-(the dissipation's per-node derivatives), which shares nothing with the expansion.
+by boundary integrals (the divergence theorem) and chains through c = Jv/ω by hand;
+its far-field branch takes the moment expansion's derivatives in P = iωR/V as
+bilinear forms of the power vectors and chains through P(v, ω) and V/|V| by hand, on
+second-order jets. The reference is plain `jax.jacfwd` (twice) through
+`pushjax.contact_friction`, i.e. through `support_friction` as the plant uses it,
+which shares no derivative formula with the jet; the far branch is also checked
+against a dense fan Gauss rule differentiated node by node (the dissipation's
+per-node derivatives), which shares nothing with the expansion.
 """
 
 import math
@@ -159,3 +161,61 @@ def _up_to_second(exact, model):
         (jax.jacfwd(exact), jax.jacfwd(model)),
         (jax.jacfwd(jax.jacfwd(exact)), jax.jacfwd(jax.jacfwd(model))),
     ]
+
+
+def _body_reference(v, w):
+    """Value, Jacobian, Hessian of `support_friction` in `y = (v, ω)`, nested autodiff."""
+
+    def f(y):
+        force, torque = pushjax.support_friction(SYSTEM.polygon, y[:2], y[2], SYSTEM.support_mu)
+        return jnp.concatenate([force, torque[None]])
+
+    y = jnp.concatenate([jnp.asarray(v, float), jnp.asarray(w, float)[None]])
+    return f(y), jax.jacfwd(f)(y), jax.jacfwd(jax.jacfwd(f))(y)
+
+
+def _centre_velocity(c):
+    """`(v, ω)` with instantaneous centre `c = Jv/ω` (ω = 1)."""
+    return jnp.array([c[1], -c[0]]), jnp.asarray(1.0)
+
+
+@pytest.mark.parametrize("edge", [0, 3, 5])
+def test_closed_jet_on_an_edge_line_is_the_limit_from_both_sides(edge):
+    """With the instantaneous centre on the line of an edge, outside the edge (h = 0),
+    G's derivatives are smooth, but the closed form's asinh(τ/|h|) is not defined:
+    the jet takes the log form (`_edge_log`). Its Hessian there must equal the mean of
+    nested autodiff 1e-6 cm to either side of the line, where the closed form is
+    exact (the autodiff of the closed form drops those terms at h = 0 itself)."""
+    poly = SYSTEM.polygon
+    a = np.asarray(poly.ccw_vertices[edge])
+    b = np.asarray(poly.ccw_vertices[(edge + 1) % 7])
+    t = (b - a) / np.linalg.norm(b - a)
+    normal = np.array([t[1], -t[0]])
+    centre = b + 2.0 * (b - a)  # on the line, beyond the edge's end
+    got = pushjax.support_friction_jet(poly, *_centre_velocity(centre), SYSTEM.support_mu)
+    sides = [_body_reference(*_centre_velocity(centre + d * normal)) for d in (1e-6, -1e-6)]
+    for k, tol in zip(range(3), (1e-12, 1e-9, 1e-6), strict=True):
+        g = np.asarray(got[k])
+        ref = 0.5 * (np.asarray(sides[0][k]) + np.asarray(sides[1][k]))
+        assert np.all(np.isfinite(g))
+        np.testing.assert_allclose(g, ref, rtol=0, atol=tol * np.max(np.abs(ref)))
+
+
+@pytest.mark.parametrize("where", ["vertex", "edge"])
+def test_closed_jet_on_the_boundary_is_finite_with_finite_derivatives(where):
+    """With the centre on the polygon's boundary the second derivatives of G are
+    infinite (a log singularity); the jet stays finite there, its value and Jacobian
+    equal nested autodiff of the closed form, and its own derivatives are finite."""
+    poly = SYSTEM.polygon
+    a, b = np.asarray(poly.ccw_vertices[0]), np.asarray(poly.ccw_vertices[1])
+    centre = a if where == "vertex" else 0.5 * (a + b)
+    v, w = _centre_velocity(centre)
+    got = pushjax.support_friction_jet(poly, v, w, SYSTEM.support_mu)
+    ref = _body_reference(v, w)
+    for k in range(3):
+        assert np.all(np.isfinite(np.asarray(got[k])))
+    for k, tol in zip(range(2), (1e-12, 1e-9), strict=True):
+        r = np.asarray(ref[k])
+        np.testing.assert_allclose(np.asarray(got[k]), r, rtol=0, atol=tol * np.max(np.abs(r)))
+    d = jax.jacfwd(lambda v: pushjax.support_friction_jet(poly, v, w, SYSTEM.support_mu))(v)
+    assert all(np.all(np.isfinite(np.asarray(x))) for x in d)

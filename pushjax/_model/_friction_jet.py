@@ -34,17 +34,18 @@ rotated into the contact frame by the linear maps of `pushjax.contact_friction`)
   $v_i = 0$ contributes zero, as in `support_friction`. The jet is exact wherever
   every $v_i \ne 0$ (there the vertex term is smooth).
 
-The branch is a `lax.cond`: one branch runs for a single sample; under `vmap` with a
-batched predicate XLA evaluates both and selects, as `support_friction` does.
-The two branches agree to ~1e-13 at the switch (`pushjax._friction` docs).
+The branch is a `lax.cond`: one branch runs for a single sample, which is how the
+trials run on CPU (`lax.map`); under `vmap` with a batched predicate XLA evaluates
+both and selects. The two branches agree to ~1e-13 at the switch (`pushjax._friction`
+docs).
 """
 
 from __future__ import annotations
 
 from typing import NamedTuple
 
-import jax
 import jax.numpy as jnp
+import numpy as np
 from jax import lax
 
 from .._types import Array
@@ -55,86 +56,233 @@ from ._system import PushSystem
 __all__ = ["FrictionJet", "friction_jet", "support_friction_jet"]
 
 
-def _value_jacobian_hessian(fn, x):
-    """`fn(x)`, `∂fn/∂x` and `∂²fn/∂x²` in one nested forward pass."""
-
-    def with_value(x):
-        value = fn(x)  # traced once, returned as output and as aux
-        return value, value
-
-    def with_jacobian(x):
-        jac, value = jax.jacfwd(with_value, has_aux=True)(x)
-        return jac, (jac, value)
-
-    hess, (jac, value) = jax.jacfwd(with_jacobian, has_aux=True)(x)
-    return value, jac, hess
-
-
 def _quadratic(value, jac, hess, centre):
     """The map `x -> value + jac δ + ½ hess[δ, δ]`, `δ = x - centre`."""
 
     def model(x):
         d = x - centre
-        return value + jac @ d + 0.5 * jnp.einsum("ojk,j,k->o", hess, d, d)
+        # Products and sums, not `@`/einsum: small matrix products are separate kernels
+        # on XLA's CPU backend, and this model is differentiated inside every Lie
+        # derivative of the observer.
+        second = jnp.sum(hess * (d[:, None] * d[None, :])[None], axis=(1, 2))
+        return value + jnp.sum(jac * d[None, :], axis=1) + 0.5 * second
 
     return model
+
+
+#: Floor of `τ + |p|` in `_edge_log` (cm): reached only when the centre lies on an edge
+#: or a vertex, where the second derivatives of G are infinite (a log singularity);
+#: the floor keeps them finite there (about 690 times an edge's normal dyad).
+_TINY = 1e-300
+
+
+def _radius(r2: Array) -> tuple[Array, Array]:
+    """`(|p|, 1/|p|)` from `|p|²`, both 0 at `p = 0` (double-where: finite derivatives)."""
+    pos = r2 > 0
+    r = jnp.where(pos, jnp.sqrt(jnp.where(pos, r2, 1.0)), 0.0)
+    return r, jnp.where(pos, 1.0 / jnp.where(pos, r, 1.0), 0.0)
+
+
+def _edge_log(tau: Array, r: Array, h: Array) -> Array:
+    """`log(τ + r)`, `r = √(τ² + h²)`, without cancellation: `h²/(r - τ)` for `τ < 0`;
+    floored at `_TINY` (the centre on the edge's segment), with zero derivative there."""
+    neg = tau < 0
+    plus = jnp.where(neg, h * h / jnp.where(neg, r - tau, 1.0), tau + r)
+    ok = plus > _TINY
+    return jnp.where(ok, jnp.log(jnp.where(ok, plus, 1.0)), np.log(_TINY))
+
+
+def _g_and_h_jet(ccw_vertices: Array, c: Array):
+    r"""Value, Jacobian and Hessian in $c$ of $(G_x, G_y, H)$, in closed form.
+
+    $G(c) = \int_B (q-c)/|q-c|\,dA$ and $H(c) = \int_B |q-c|\,dA$ (values from
+    `pushjax._friction._g_and_h`). Their derivatives are boundary integrals: for
+    $F(c) = \int_B f(q - c)\,dA$, $\partial_j F = -\oint f\,\nu_j\,ds$ (divergence
+    theorem; $\nu$ the outward normal), so with $n = (q-c)/|q-c|$, $r = |q - c|$,
+
+    $$\nabla H = -G,\qquad \partial_j G_i = -\oint n_i\,\nu_j\,ds,\qquad
+      \partial_k\partial_j G_i = \oint \frac{\delta_{ik} - n_i n_k}{r}\,\nu_j\,ds.$$
+
+    On an edge with direction $t$, outward normal $e$, $q - c = \tau t + h e$
+    ($h$ the centre's signed distance from the edge's line, $\tau$ from $\tau_a$ to
+    $\tau_b$) the integrals are elementary: $\int n\,d\tau = \Delta r\,t + h I_0 e$
+    and $\int (I - nn^\top)/r\,d\tau = \Delta(\tau/r)\,tt^\top
+    + (I_0 - \Delta(\tau/r))\,ee^\top + h\Delta(1/r)\,(te^\top + et^\top)$, with
+    $I_0 = \Delta\operatorname{asinh}(\tau/|h|) = \Delta\log(\tau + r)$ (evaluated on
+    the side of the edge's larger end, `_edge_log`, so that it stays finite on the
+    edge's line, $h = 0$). Exact where the centre is off the polygon's boundary; on
+    it the second derivatives are infinite and come out large but finite (`_TINY`).
+    A third of the cost of nested forward differentiation of the value for one
+    sample, a fifth under `vmap` (2.3 against 7.3 µs, 2.8 against 12.8 µs per sample).
+
+    **Returns** `(value (3,), jacobian (3, 2), hessian (3, 2, 2))`.
+    """
+    g, h_value = _g_and_h(ccw_vertices, c)
+    a = ccw_vertices - c
+    b = jnp.roll(ccw_vertices, -1, axis=0) - c
+    chord = b - a
+    t = chord / jnp.sqrt(jnp.sum(chord * chord, axis=-1))[:, None]
+    e = jnp.stack([t[:, 1], -t[:, 0]], axis=-1)  # outward normal of a ccw edge
+    h = a[:, 0] * t[:, 1] - a[:, 1] * t[:, 0]
+    tau_a, tau_b = jnp.sum(a * t, axis=-1), jnp.sum(b * t, axis=-1)
+    r_a, inv_a = _radius(jnp.sum(a * a, axis=-1))
+    r_b, inv_b = _radius(jnp.sum(b * b, axis=-1))
+    # asinh is odd: take the log on the side where the edge's larger end is positive.
+    side = jnp.where(tau_a + tau_b >= 0, 1.0, -1.0)
+    i0 = side * (_edge_log(side * tau_b, r_b, h) - _edge_log(side * tau_a, r_a, h))
+    d_tau_r = tau_b * inv_b - tau_a * inv_a
+    n_integral = (r_b - r_a)[:, None] * t + (h * i0)[:, None] * e
+    dg = -jnp.einsum("ei,ej->ij", n_integral, e)
+    tt = jnp.einsum("ei,ek->eik", t, t)
+    ee = jnp.einsum("ei,ek->eik", e, e)
+    te = jnp.einsum("ei,ek->eik", t, e)
+    projector = (
+        d_tau_r[:, None, None] * tt
+        + (i0 - d_tau_r)[:, None, None] * ee
+        + (h * (inv_b - inv_a))[:, None, None] * (te + jnp.swapaxes(te, 1, 2))
+    )
+    d2g = jnp.einsum("eik,ej->ijk", projector, e)
+    value = jnp.concatenate([g, h_value[None]])
+    return value, jnp.concatenate([dg, -g[None, :]]), jnp.concatenate([d2g, -dg[None]])
 
 
 def _closed_jet(polygon: Polygon, velocity: Array, omega: Array):
     r"""Value, Jacobian, Hessian of `(∫v̂ dA, ∫q×v̂ dA)` from the closed form (ω ≠ 0).
 
     With $c = Jv/\omega$: $\int\hat v = \operatorname{sign}\omega\,J G(c)$ and
-    $\int q\times\hat v = \operatorname{sign}\omega\,(H(c) + c\cdot G(c))$. The exact
-    $(G, H)$ are differentiated in the two coordinates of $c$ only (a smaller program
-    than differentiating in $(v, \omega)$ through the division), and the chain rule
-    through $c(v, \omega)$ is taken on their quadratic model, which is exact to
-    second order.
+    $\int q\times\hat v = \operatorname{sign}\omega\,(H(c) + c\cdot G(c))$. The
+    derivatives of $u = (G, H)$ in $c$ are closed forms (`_g_and_h_jet`); the chain
+    rule through $c(y)$, $y = (v, \omega)$, is written out:
+    $D u = u_c\,Dc$ and $D^2u = Dc^\top u_{cc}\,Dc + \sum_a u_{c_a} D^2 c_a$, with
+    $c = (-v_y, v_x)/\omega$, and for $\phi = H + c\cdot G$ the product rule.
     """
-
-    def gh(c):
-        g, h = _g_and_h(polygon.ccw_vertices, c)
-        return jnp.concatenate([g, h[None]])
-
-    c0 = jnp.stack([-velocity[1], velocity[0]]) / omega
-    model = _quadratic(*_value_jacobian_hessian(gh, c0), c0)
+    q = 1.0 / omega
+    vx, vy = velocity[0], velocity[1]
+    c0 = jnp.stack([-vy, vx]) / omega  # as support_friction: H + c·G cancels
+    u, uc, ucc = _g_and_h_jet(polygon.ccw_vertices, c0)
+    zero = jnp.zeros_like(q)
+    q2, q3 = q * q, q * q * q
+    # Dc[a, i] = ∂c_a/∂y_i and D²c[a, i, k], y = (v_x, v_y, ω).
+    dc = jnp.stack([jnp.stack([zero, -q, vy * q2]), jnp.stack([q, zero, -vx * q2])])
+    d2c = jnp.stack(
+        [
+            jnp.stack(
+                [
+                    jnp.stack([zero, zero, zero]),
+                    jnp.stack([zero, zero, q2]),
+                    jnp.stack([zero, q2, -2.0 * vy * q3]),
+                ]
+            ),
+            jnp.stack(
+                [
+                    jnp.stack([zero, zero, -q2]),
+                    jnp.stack([zero, zero, zero]),
+                    jnp.stack([-q2, zero, 2.0 * vx * q3]),
+                ]
+            ),
+        ]
+    )
+    du = jnp.sum(uc[:, :, None] * dc[None], axis=1)  # (3, 3)
+    d2u = jnp.sum(
+        ucc[:, :, :, None, None] * dc[None, :, None, :, None] * dc[None, None, :, None, :],
+        axis=(1, 2),
+    ) + jnp.sum(uc[:, :, None, None] * d2c[None], axis=1)  # (3, 3, 3)
+    g, dg, d2g = u[:2], du[:2], d2u[:2]
+    # φ = H + c·G.
+    phi = u[2] + jnp.sum(c0 * g)
+    dphi = du[2] + jnp.sum(dc * g[:, None] + c0[:, None] * dg, axis=0)
+    cross = jnp.sum(dc[:, :, None] * dg[:, None, :], axis=0)
+    d2phi = d2u[2] + jnp.sum(d2c * g[:, None, None] + c0[:, None, None] * d2g, axis=0)
+    d2phi = d2phi + cross + cross.T
     sign = jnp.sign(omega)
+    value = sign * jnp.stack([-g[1], g[0], phi])
+    jac = sign * jnp.stack([-dg[1], dg[0], dphi])
+    hess = sign * jnp.stack([-d2g[1], d2g[0], d2phi])
+    return value, jac, hess
 
-    def integrals(y):
-        c = jnp.stack([-y[1], y[0]]) / y[2]
-        m = model(c)
-        g, h = m[:2], m[2]
-        return sign * jnp.stack([-g[1], g[0], h + jnp.dot(c, g)])
 
-    return _value_jacobian_hessian(integrals, jnp.concatenate([velocity, omega[None]]))
+class _Jet2(NamedTuple):
+    """A scalar's value `v`, gradient `g` `(3,)` and Hessian `h` `(3, 3)` in `y`."""
+
+    v: Array
+    g: Array
+    h: Array
+
+
+def _outer(a: Array, b: Array) -> Array:
+    return a[:, None] * b[None, :]
+
+
+def _jmul(a: _Jet2, b: _Jet2) -> _Jet2:
+    """The product rule: `D²(ab) = a D²b + b D²a + Da Dbᵀ + Db Daᵀ`."""
+    cross = _outer(a.g, b.g)
+    return _Jet2(a.v * b.v, a.v * b.g + b.v * a.g, a.v * b.h + b.v * a.h + cross + cross.T)
+
+
+def _jadd(a: _Jet2, b: _Jet2) -> _Jet2:
+    return _Jet2(a.v + b.v, a.g + b.g, a.h + b.h)
+
+
+def _jsub(a: _Jet2, b: _Jet2) -> _Jet2:
+    return _Jet2(a.v - b.v, a.g - b.g, a.h - b.h)
+
+
+def _jscale(c, a: _Jet2) -> _Jet2:
+    return _Jet2(c * a.v, c * a.g, c * a.h)
+
+
+def _jcompose(f, f1, f2, grad: Array, hess: Array) -> _Jet2:
+    """The jet of `f(x(y))` from `f, f', f''` at `x` and `x`'s gradient and Hessian."""
+    return _Jet2(f, f1 * grad, f2 * _outer(grad, grad) + f1 * hess)
+
+
+def _jquadratic(c: Array, a: _Jet2, b: _Jet2) -> _Jet2:
+    """The jet of `S(a, b)` at the point, from `c = (S, S_a, S_b, S_aa, S_ab, S_bb)`."""
+    ab = _outer(a.g, b.g)
+    return _Jet2(
+        c[0],
+        c[1] * a.g + c[2] * b.g,
+        c[1] * a.h
+        + c[2] * b.h
+        + c[3] * _outer(a.g, a.g)
+        + c[4] * (ab + ab.T)
+        + c[5] * _outer(b.g, b.g),
+    )
 
 
 def _far_jet(polygon: Polygon, velocity: Array, omega: Array):
     r"""Value, Jacobian, Hessian of the far-field moment expansion (`support_friction`'s
-        own far field, `pushjax._friction._integrals_far_field`).
+    own far field, `pushjax._friction._integrals_far_field`).
 
-        The expansion is $\int\hat v\,dA = A\,\hat V S_1(P)$ and
-        $\int q	imes\hat v\,dA = A R\,\operatorname{Im}(\hat V S_2(P))$ (complex notation,
-        $V = v_x + i v_y$, $P = i\omega R/V$), with $S_j = p^	op M_j\,ar p$,
-        $p = (P^k)_{k \le N}$. The derivatives of $S_j$ in $(P, ar P)$ to second order
-        are the bilinear forms $q_a^	op M_j\,ar q_b$, $a + b \le 2$, of
-        $q_0 = p$, $q_1 = (kP^{k-1})$, $q_2 = (k(k-1)P^{k-2})$: one small matrix product.
-        In real coordinates $P = a + ib$ ($\partial_a = \partial_P + \partial_{ar P}$,
-        $\partial_b = i(\partial_P - \partial_{ar P})$) they give $S_j$'s exact quadratic
-        model at $P_0$, and the chain rule through $P(v, \omega)$ and $\hat V(v)$ is taken
-        on that model by nested forward differentiation (as `_closed_jet` does through
-        $c$): exact to second order at the point. Smooth wherever $v
-    e 0$, $\omega = 0$
-        included.
+    The expansion is $\int\hat v\,dA = A\,\hat V S_1(P)$ and
+    $\int q\times\hat v\,dA = A R\,\operatorname{Im}(\hat V S_2(P))$ (complex notation,
+    $V = v_x + i v_y$, $P = i\omega R/V$), with $S_j = p^\top M_j\,\bar p$,
+    $p = (P^k)_{k \le N}$. The derivatives of $S_j$ in $(P, \bar P)$ to second order
+    are the bilinear forms $q_a^\top M_j\,\bar q_b$, $a + b \le 2$, of
+    $q_0 = p$, $q_1 = (kP^{k-1})$, $q_2 = (k(k-1)P^{k-2})$: one small matrix product.
+    In real coordinates $P = a + ib$ ($\partial_a = \partial_P + \partial_{\bar P}$,
+    $\partial_b = i(\partial_P - \partial_{\bar P})$) they give $S_j$'s first and
+    second derivatives in $(a, b)$ at $P_0$. The chain rule through
+    $a + ib = (\omega R/|V|^2)(v_y + i v_x)$ and $\hat V = V/|V|$ is written out on
+    second-order jets in $y = (v, \omega)$ (`_Jet2`): exact to second order at the
+    point. Smooth wherever $v \ne 0$, $\omega = 0$ included.
     """
     n = MOMENT_ORDER + 1
     radius = polygon.circumradius
-    y0 = jnp.concatenate([velocity, omega[None]])
-
-    def p_of(y):
-        k = y[2] * radius / (y[0] * y[0] + y[1] * y[1])
-        return k * y[1], k * y[0]  # P = a + ib = (ωR/|V|²)(v_y + i v_x)
-
-    a0, b0 = p_of(y0)
+    vx, vy = velocity[0], velocity[1]
+    speed2 = vx * vx + vy * vy
+    inv2 = 1.0 / speed2
+    # P = a + ib = (ωR/|V|²)(v_y + i v_x), as jets in y = (v_x, v_y, ω).
+    e = jnp.eye(3)
+    vx_j, vy_j, w_j = (_Jet2(x, e[i], jnp.zeros((3, 3))) for i, x in enumerate((vx, vy, omega)))
+    d_speed2 = jnp.stack([2.0 * vx, 2.0 * vy, jnp.zeros_like(vx)])
+    h_speed2 = jnp.diag(jnp.array([2.0, 2.0, 0.0]))
+    k_j = _jmul(
+        w_j, _jcompose(radius * inv2, -radius * inv2**2, 2.0 * radius * inv2**3, d_speed2, h_speed2)
+    )
+    k_j = k_j._replace(v=omega * radius / speed2)  # the value as support_friction's
+    a_j, b_j = _jmul(k_j, vy_j), _jmul(k_j, vx_j)
+    a0, b0 = a_j.v, b_j.v
     powers = _powers(a0 + 1j * b0, n)
     k = jnp.arange(n, dtype=float)
     zero = jnp.zeros(1, powers.dtype)
@@ -159,31 +307,21 @@ def _far_jet(polygon: Polygon, velocity: Array, omega: Array):
     lin_re, lin_im = model(forms[0])
     ang_re, ang_im = model(forms[1])
     area = polygon.area
-
-    def quadratic(c, da, db):
-        return (
-            c[0]
-            + c[1] * da
-            + c[2] * db
-            + 0.5 * (c[3] * da * da + 2.0 * c[4] * da * db + c[5] * db * db)
-        )
-
-    def integrals(y):
-        a, b = p_of(y)
-        da, db = a - a0, b - b0
-        inv = jax.lax.rsqrt(y[0] * y[0] + y[1] * y[1])
-        hx, hy = y[0] * inv, y[1] * inv  # V̂
-        lr, li = quadratic(lin_re, da, db), quadratic(lin_im, da, db)
-        ar, ai = quadratic(ang_re, da, db), quadratic(ang_im, da, db)
-        return jnp.stack(
-            [
-                area * (hx * lr - hy * li),
-                area * (hx * li + hy * lr),
-                area * radius * (hx * ai + hy * ar),
-            ]
-        )
-
-    return _value_jacobian_hessian(integrals, y0)
+    inv = lax.rsqrt(speed2)
+    inv_j = _jcompose(inv, -0.5 * inv * inv2, 0.75 * inv * inv2 * inv2, d_speed2, h_speed2)
+    hx, hy = _jmul(vx_j, inv_j), _jmul(vy_j, inv_j)  # V̂
+    lr, li = _jquadratic(lin_re, a_j, b_j), _jquadratic(lin_im, a_j, b_j)
+    ar, ai = _jquadratic(ang_re, a_j, b_j), _jquadratic(ang_im, a_j, b_j)
+    out = [
+        _jscale(area, _jsub(_jmul(hx, lr), _jmul(hy, li))),
+        _jscale(area, _jadd(_jmul(hx, li), _jmul(hy, lr))),
+        _jscale(area * radius, _jadd(_jmul(hx, ai), _jmul(hy, ar))),
+    ]
+    return (
+        jnp.stack([o.v for o in out]),
+        jnp.stack([o.g for o in out]),
+        jnp.stack([o.h for o in out]),
+    )
 
 
 def _node_jet(nodes: Array, weights: Array, velocity: Array, omega: Array):
