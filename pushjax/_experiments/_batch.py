@@ -30,6 +30,14 @@ from ._trials import Trial, TrialConfig, TrialResult
 
 __all__ = ["run_trials"]
 
+#: Trials per device and step on CPU, where each block runs trial after trial
+#: (`lax.map`): large enough that the per-step costs (a host round trip, and waiting
+#: for the device with the most work) are paid rarely, small enough that a long batch
+#: reports progress. Table 1's 30 and 60 trials per device run in one step: 0.99 s
+#: against 1.30 s for the frictionless trials with blocks of 8, and 1.30 s against
+#: 1.67 s for the rolling ones (2 busy cores).
+CPU_BLOCK = 64
+
 
 def _mesh() -> Mesh:
     return Mesh(np.array(jax.devices()), ("trials",))
@@ -106,15 +114,17 @@ def run_trials(
     The batch is padded to a multiple of `devices × block` (padding repeats the first
     trial and is dropped) and split evenly over `jax.devices()` (a 1-D mesh; with
     several processes, the devices of all of them, and every process must call
-    `run_trials` with the same arguments): device `d` takes the `d`-th contiguous
-    share. Each device runs its share `block` trials at a time (vmapped), block after
-    block; block `j` of every device runs in the `j`-th call of one jitted, sharded
-    function (compiled once per config and shape). Each trial's result is its own: the
-    device count and `block` change only the compiled program, and with it the last
-    bits of times and errors (about 1e-13 relative in our runs); the process count,
-    for the same devices, changes nothing. `block` defaults to the whole share of
-    each device on accelerators and to 8 on CPU, where a vmapped batch runs until its
-    slowest trial finishes.
+    `run_trials` with the same arguments): device `d` takes trials `d`, `d + D`,
+    `d + 2D`, ... of the `D` devices (round robin, so that a row of similar trials is
+    spread over them). Each device runs its share `block` trials at a time (vmapped
+    on accelerators, trial after trial on CPU), block after block; block `j` of
+    every device runs in the `j`-th call of one jitted, sharded function (compiled
+    once per config and shape). Each trial's result is its own: the device count and
+    `block` change only the compiled program, and with it the last bits of times and
+    errors (about 1e-13 relative in our runs); the process count, for the same
+    devices, changes nothing. `block` defaults to the whole share of
+    each device on accelerators and to `CPU_BLOCK` (or the whole share, if smaller)
+    on CPU, where a block runs trial after trial.
     `progress(done, total)` is called after each step (one block per device), from
     the calling thread.
     """
@@ -127,18 +137,21 @@ def run_trials(
     if vectorize is None:
         vectorize = not cpu
     if block is None:
-        block = 8 if cpu else per_device
+        block = min(CPU_BLOCK, per_device) if cpu else per_device
     block = max(1, min(int(block), per_device))
     steps = -(-per_device // block)
     padded = steps * block * ndev
 
     def split(a):
         # (padded, ...) -> (steps, devices * block, ...): step j holds block j of every
-        # device's contiguous share, device-major, as the sharding splits it.
+        # device's share, device-major, as the sharding splits it.
         a = np.asarray(a)
         if padded != total:
             a = np.concatenate([a, np.broadcast_to(a[:1], (padded - total, *a.shape[1:]))])
-        a = a.reshape(ndev, steps, block, *a.shape[1:]).swapaxes(0, 1)
+        # Trial i goes to device i % ndev (round robin), as position i // ndev of its
+        # share: neighbouring trials (often of one row, with similar costs) spread over
+        # the devices, which balances their loads.
+        a = a.reshape(steps, block, ndev, *a.shape[1:]).swapaxes(1, 2)
         return a.reshape(steps, ndev * block, *a.shape[3:])
 
     host = jax.tree.map(split, trials)
@@ -157,6 +170,6 @@ def run_trials(
     def join(*steps_out):
         # Inverse of `split`: back to (padded, ...) in the original order, then unpad.
         a = np.stack(steps_out).reshape(steps, ndev, block, *steps_out[0].shape[1:])
-        return a.swapaxes(0, 1).reshape(padded, *a.shape[3:])[:total]
+        return a.swapaxes(1, 2).reshape(padded, *a.shape[3:])[:total]
 
     return jax.tree.map(join, *parts)
