@@ -12,6 +12,7 @@ checked without a sampling grid, by integrating the squared excess.
 from __future__ import annotations
 
 import diffrax
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 
@@ -30,8 +31,14 @@ __all__ = ["plant_record"]
 EDGE_LO, EDGE_HI, SEPARATION, ESCAPE, STOP = range(5)
 
 
+@eqx.filter_jit
 def plant_field(config: TrialConfig, push: Push, t, x):
-    """`(dx/dt, contact force)` of the plant at time `t` (the estimator's contact model)."""
+    """`(dx/dt, contact force)` of the plant at time `t` (the estimator's contact model).
+
+    Jitted on its own, as `_joint_field` is: a trial evaluates it in several traced
+    places (its field, each event check diffrax traces, the outcome), and one trace
+    serves them all.
+    """
     _, v_F, a_F = finger_motion(push, t)
     if config.contact == "frictionless":
         return frictionless_vector_field(config.system, x, v_F, a_F)
