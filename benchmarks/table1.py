@@ -77,21 +77,31 @@ def _table1_batches(num_per_row, seed, **options):
     return out
 
 
-def _run(batches, block=None):
-    start = time.perf_counter()
+def _run(batches, block=None, cpu=None):
+    """Run every batch; `(results, wall s)`. `cpu`, a dict, gets the CPU seconds of the
+    process under `"cpu_s"`: on a shared machine (steal time) they move less than the
+    wall time does."""
+    start, start_cpu = time.perf_counter(), time.process_time()
     results = {c: pushjax.run_trials(cfg, tr, block=block) for c, (cfg, tr, _) in batches.items()}
+    if cpu is not None:
+        cpu["cpu_s"] = time.process_time() - start_cpu
     return results, time.perf_counter() - start
 
 
 def _counts(batches, results, num_per_row):
     rows = []
-    for contact, (_, _, idx) in batches.items():
+    for contact, (config, _, idx) in batches.items():
         res = results[contact]
         for k, i in enumerate(idx):
             part = jax.tree.map(lambda a, k=k: a[k * num_per_row : (k + 1) * num_per_row], res)
             row = pushjax.PAPER_TABLE1[i]
             rows.append(
-                {"contact": contact, "a_F": row.a_F, "lambda": row.lam, **pushjax.row_summary(part)}
+                {
+                    "contact": contact,
+                    "a_F": row.a_F,
+                    "lambda": row.lam,
+                    **pushjax.row_summary(part, config.estimator.flag_names()),
+                }
             )
     return rows
 
@@ -247,12 +257,14 @@ def main(argv=None):
     # 1. Table 1: compile, then the 180 trials again after compilation.
     batches = _table1_batches(30, 0)
     results, first = _run(batches)
-    results, second = _run(batches)
+    cpu = {}
+    results, second = _run(batches, cpu=cpu)
     report["table1"] = {
         "trials": 180,
         "first_call_s": first,
         "wall_after_compile_s": second,
         "compile_s": first - second,
+        "cpu_after_compile_s": cpu["cpu_s"],
         "simulated_s": _simulated_seconds(results),
         "counts": _counts(batches, results, 30),
         "mean_steps": {c: float(np.mean(np.asarray(r.num_steps))) for c, r in results.items()},
@@ -261,7 +273,8 @@ def main(argv=None):
     t = report["table1"]
     print(
         f"Table 1 (180 trials): compile {t['compile_s']:.1f} s, after compile "
-        f"{t['wall_after_compile_s']:.1f} s; mean steps {t['mean_steps']}",
+        f"{t['wall_after_compile_s']:.2f} s ({t['cpu_after_compile_s']:.2f} CPU-s on "
+        f"{os.cpu_count()} cores); mean steps {t['mean_steps']}",
         flush=True,
     )
     if args.time_only:
@@ -277,6 +290,7 @@ def main(argv=None):
             wall_after_compile_s=p_t["wall_after_compile_s"],
             compile_ratio=p_t["compile_s"] / t["compile_s"],
             run_ratio=p_t["wall_after_compile_s"] / t["wall_after_compile_s"],
+            cpu_ratio=p_t["cpu_after_compile_s"] / t["cpu_after_compile_s"],
             same_counts=_outcome_counts(p_t["counts"]) == _outcome_counts(t["counts"]),
         )
         report["previous"] = run
@@ -284,7 +298,8 @@ def main(argv=None):
             f"previous version {args.previous} ({run['commit'][:10]}): compile "
             f"{run['compile_s']:.1f} s, after compile {run['wall_after_compile_s']:.2f} s; "
             f"now {run['compile_ratio']:.2f}x faster to compile, {run['run_ratio']:.2f}x "
-            f"faster to run; same outcome counts: {run['same_counts']}",
+            f"faster to run ({run['cpu_ratio']:.2f}x in CPU-s); same outcome counts: "
+            f"{run['same_counts']}",
             flush=True,
         )
 
@@ -310,7 +325,7 @@ def main(argv=None):
     report["throughput"] = throughput
 
     # 3. SciPy reference on the same trials.
-    ref = _reference(batches, results, args.reference)
+    ref = _reference(batches, results, args.reference) if args.reference > 0 else {}
     report["scipy"] = ref
     ratios = {}
     for contact, info in ref.items():
@@ -349,7 +364,8 @@ def main(argv=None):
         f"devices {report['devices']} (cpu_count {report['cpu_count']}), load average "
         f"{report['load_average_start']} -> {report['load_average_end']}",
         f"Table 1, 180 trials: compile {t['compile_s']:.1f} s, wall after compile "
-        f"{t['wall_after_compile_s']:.2f} s (targets 10 s, 1 s)",
+        f"{t['wall_after_compile_s']:.2f} s (targets 10 s, 1 s), "
+        f"{t['cpu_after_compile_s']:.2f} CPU-s",
         "throughput: "
         + ", ".join(f"{r['trials']} trials {r['trials_per_s']:.1f}/s" for r in throughput),
     ]
@@ -359,7 +375,8 @@ def main(argv=None):
             f"previous version {r['revision']} ({r['commit'][:10]}): "
             f"compile {r['compile_s']:.1f} s, after compile {r['wall_after_compile_s']:.2f} s "
             f"-> now {r['compile_ratio']:.2f}x "
-            f"(compile), {r['run_ratio']:.2f}x (run); same counts: {r['same_counts']}"
+            f"(compile), {r['run_ratio']:.2f}x (run), {r['cpu_ratio']:.2f}x (CPU-s); "
+            f"same counts: {r['same_counts']}"
         )
     for contact, r in ratios.items():
         lines.append(
