@@ -25,18 +25,23 @@ from jax.experimental import multihost_utils
 from jax.sharding import Mesh, NamedSharding
 from jax.sharding import PartitionSpec as P
 
+from .._estimators._base import AbstractContinuousObserver
 from ._trial import estimator_trial
 from ._trials import Trial, TrialConfig, TrialResult
 
 __all__ = ["run_trials"]
 
 #: Trials per device and step on CPU, where each block runs trial after trial
-#: (`lax.map`): large enough that the per-step costs (a host round trip, and waiting
-#: for the device with the most work) are paid rarely, small enough that a long batch
-#: reports progress. Table 1's 30 and 60 trials per device run in one step: 0.99 s
-#: against 1.30 s for the frictionless trials with blocks of 8, and 1.30 s against
-#: 1.67 s for the rolling ones (2 busy cores).
+#: (`lax.map`), for trials of a continuous-time observer on exact readings (the GHO
+#: trials of Table 1, tens of milliseconds each): large enough that the per-step costs
+#: (a host round trip, and waiting for the device with the most work) are paid rarely.
+#: Table 1's 30 and 60 trials per device run in one step: 0.99 s against 1.30 s for the
+#: frictionless trials with blocks of 8, and 1.30 s against 1.67 s for the rolling ones
+#: (2 busy cores).
 CPU_BLOCK = 64
+#: The same for trials on sampled readings (the MLE, EKF and Newton estimators, up to
+#: seconds each), so that a long batch reports progress every few trials.
+CPU_BLOCK_SAMPLED = 8
 
 
 def _mesh() -> Mesh:
@@ -123,8 +128,9 @@ def run_trials(
     `block` change only the compiled program, and with it the last bits of times and
     errors (about 1e-13 relative in our runs); the process count, for the same
     devices, changes nothing. `block` defaults to the whole share of
-    each device on accelerators and to `CPU_BLOCK` (or the whole share, if smaller)
-    on CPU, where a block runs trial after trial.
+    each device on accelerators; on CPU, where a block runs trial after trial, to
+    `CPU_BLOCK` (64) for a continuous-time observer on exact readings and to
+    `CPU_BLOCK_SAMPLED` (8) otherwise, or the whole share if smaller.
     `progress(done, total)` is called after each step (one block per device), from
     the calling thread.
     """
@@ -137,7 +143,8 @@ def run_trials(
     if vectorize is None:
         vectorize = not cpu
     if block is None:
-        block = min(CPU_BLOCK, per_device) if cpu else per_device
+        cheap = config.sensor is None and isinstance(config.estimator, AbstractContinuousObserver)
+        block = min(CPU_BLOCK if cheap else CPU_BLOCK_SAMPLED, per_device) if cpu else per_device
     block = max(1, min(int(block), per_device))
     steps = -(-per_device // block)
     padded = steps * block * ndev
