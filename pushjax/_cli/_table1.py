@@ -379,7 +379,13 @@ def register(subparsers) -> None:
     p.add_argument("--rtol", type=float, default=1e-8, help="solver rtol (default 1e-8)")
     p.add_argument("--atol", type=float, default=1e-8, help="solver atol (default 1e-8)")
     p.add_argument("--cone-mu", type=float, default=1.0, help="nominal mu_c for the cone check")
-    p.add_argument("--block", type=int, default=None, help="trials vmapped together per device")
+    p.add_argument(
+        "--block",
+        type=int,
+        default=None,
+        help="trials per device and step: vmapped together on accelerators, one after another "
+        "on CPU (default: the whole share on accelerators; on CPU 64 GHO trials, 8 otherwise)",
+    )
     p.add_argument("--devices", type=int, default=None, help="CPU devices (default: cores)")
     p.add_argument(
         "--distributed",
