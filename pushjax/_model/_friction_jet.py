@@ -21,12 +21,17 @@ at the point are *exact* (not approximations); only third and higher derivatives
 **How the coefficients are computed** (body frame, $y = (v_x, v_y, \omega)$, then
 rotated into the contact frame by the linear maps of `pushjax.contact_friction`):
 
-- near field (instantaneous centre within `FAR_FIELD_RATIO` circumradii): forward
-  differentiation of the exact closed forms $G(c)$, $H(c)$ in the centre $c$, then the
-  chain rule through $c = Jv/\omega$ (see `_closed_jet`);
+- near field (instantaneous centre within `FAR_FIELD_RATIO` circumradii): the first
+  and second derivatives of the exact closed forms $G(c)$, $H(c)$ in the centre $c$,
+  themselves in closed form as boundary integrals (`_g_and_h_jet`), then the chain
+  rule through $c = Jv/\omega$, written out (`_closed_jet`);
 - far field: `support_friction`'s own moment expansion, whose derivatives in
   $P = i\omega R/V$ are bilinear forms of the power vectors (see `_far_jet`), then the
-  chain rule through $P(v, \omega)$ and $\hat V(v)$;
+  chain rule through $P(v, \omega)$ and $\hat V(v)$, written out on second-order jets;
+
+No nested automatic differentiation is left: on XLA's CPU backend, where a trial runs
+as a sequence of small kernels, that made the jet a third of the observer's cost.
+Nested `jax.jacfwd` through `support_friction` is the reference in the tests.
 - at rest: zero, as `support_friction` (zero value and derivatives);
 - the point supports of a support pressure $\beta > 0$ (`PushSystem.support_pressure`):
   per-node formulas differentiated by hand (`_node_jet`), with the vertices as nodes
