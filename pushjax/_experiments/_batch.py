@@ -25,8 +25,7 @@ from jax.experimental import multihost_utils
 from jax.sharding import Mesh, NamedSharding
 from jax.sharding import PartitionSpec as P
 
-from .._estimators._base import AbstractContinuousObserver
-from ._trial import estimator_trial
+from ._trial import estimator_trial, runs_jointly
 from ._trials import Trial, TrialConfig, TrialResult
 
 __all__ = ["run_trials"]
@@ -127,8 +126,8 @@ def run_trials(
     once per config and shape). Each trial's result is its own: the device count and
     `block` change only the compiled program, and with it the last bits of times and
     errors (about 1e-13 relative in our runs); the process count, for the same
-    devices, changes nothing. `block` defaults to the whole share of
-    each device on accelerators; on CPU, where a block runs trial after trial, to
+    devices, changes nothing. `block` defaults to the whole share of each device on
+    accelerators; on CPU, where a block runs trial after trial, to
     `CPU_BLOCK` (64) for a continuous-time observer on exact readings and to
     `CPU_BLOCK_SAMPLED` (8) otherwise, or the whole share if smaller.
     `progress(done, total)` is called after each step (one block per device), from
@@ -143,8 +142,7 @@ def run_trials(
     if vectorize is None:
         vectorize = not cpu
     if block is None:
-        cheap = config.sensor is None and isinstance(config.estimator, AbstractContinuousObserver)
-        block = min(CPU_BLOCK if cheap else CPU_BLOCK_SAMPLED, per_device) if cpu else per_device
+        block = (CPU_BLOCK if runs_jointly(config) else CPU_BLOCK_SAMPLED) if cpu else per_device
     block = max(1, min(int(block), per_device))
     steps = -(-per_device // block)
     padded = steps * block * ndev

@@ -60,12 +60,18 @@ def estimator_trial(config: TrialConfig, trial: Trial) -> TrialResult:
     Vmap it over a batch of trials, or use `pushjax.run_trials`, which also shards.
     """
     estimator = config.estimator.for_trial(trial.push, trial.lam)
-    if config.sensor is None and isinstance(estimator, AbstractContinuousObserver):
+    if runs_jointly(config):
         return _joint_trial(config, estimator, trial)
     record = plant_record(config, trial)
     solver = SolverSettings(config.rtol, config.atol, config.max_steps)
     run = estimator.estimate(record.t, record.s_measured, record.valid, trial.estimate0, solver)
     return trial_result(config, record, run, crlb_u(config, trial, record))
+
+
+def runs_jointly(config: TrialConfig) -> bool:
+    """Whether `estimator_trial` solves plant and estimator as one ODE: exact readings
+    (no sensor) and a continuous-time observer (the module docs)."""
+    return config.sensor is None and isinstance(config.estimator, AbstractContinuousObserver)
 
 
 def crlb_u(config: TrialConfig, trial: Trial, record: PlantRecord) -> Array:
