@@ -77,15 +77,12 @@ def _table1_batches(num_per_row, seed, **options):
     return out
 
 
-def _run(batches, block=None, cpu=None):
-    """Run every batch; `(results, wall s)`. `cpu`, a dict, gets the CPU seconds of the
-    process under `"cpu_s"`: on a shared machine (steal time) they move less than the
-    wall time does."""
+def _run(batches, block=None):
+    """Run every batch; `(results, wall s, CPU s)`. On a shared machine (steal time)
+    the process's CPU seconds move less than the wall time does."""
     start, start_cpu = time.perf_counter(), time.process_time()
     results = {c: pushjax.run_trials(cfg, tr, block=block) for c, (cfg, tr, _) in batches.items()}
-    if cpu is not None:
-        cpu["cpu_s"] = time.process_time() - start_cpu
-    return results, time.perf_counter() - start
+    return results, time.perf_counter() - start, time.process_time() - start_cpu
 
 
 def _counts(batches, results, num_per_row):
@@ -256,15 +253,14 @@ def main(argv=None):
 
     # 1. Table 1: compile, then the 180 trials again after compilation.
     batches = _table1_batches(30, 0)
-    results, first = _run(batches)
-    cpu = {}
-    results, second = _run(batches, cpu=cpu)
+    results, first, _ = _run(batches)
+    results, second, second_cpu = _run(batches)
     report["table1"] = {
         "trials": 180,
         "first_call_s": first,
         "wall_after_compile_s": second,
         "compile_s": first - second,
-        "cpu_after_compile_s": cpu["cpu_s"],
+        "cpu_after_compile_s": second_cpu,
         "simulated_s": _simulated_seconds(results),
         "counts": _counts(batches, results, 30),
         "mean_steps": {c: float(np.mean(np.asarray(r.num_steps))) for c, r in results.items()},
@@ -308,8 +304,8 @@ def main(argv=None):
     for size in [int(s) for s in args.sizes.split(",") if s]:
         per_row = max(1, -(-size // 6))
         b = _table1_batches(per_row, 1)
-        _, warm = _run(b)
-        res, wall = _run(b)
+        _, warm, _ = _run(b)
+        res, wall, _ = _run(b)
         total = 6 * per_row
         sim = sum(_simulated_seconds(res).values())
         throughput.append(
@@ -347,7 +343,7 @@ def main(argv=None):
     # 4. Solver convergence of the counts: the same trials 10× tighter.
     if not args.skip_tolerance_check:
         tight = _table1_batches(30, 0, rtol=args.tighter, atol=args.tighter)
-        res_tight, wall_tight = _run(tight)
+        res_tight, wall_tight, _ = _run(tight)
         report["tolerance_check"] = {
             "rtol_atol": [1e-8, args.tighter],
             "counts_default": t["counts"],

@@ -28,16 +28,16 @@ rotated into the contact frame by the linear maps of `pushjax.contact_friction`)
 - far field: `support_friction`'s own moment expansion, whose derivatives in
   $P = i\omega R/V$ are bilinear forms of the power vectors (see `_far_jet`), then the
   chain rule through $P(v, \omega)$ and $\hat V(v)$, written out on second-order jets;
-
-No nested automatic differentiation is left: on XLA's CPU backend, where a trial runs
-as a sequence of small kernels, that made the jet a third of the observer's cost.
-Nested `jax.jacfwd` through `support_friction` is the reference in the tests.
 - at rest: zero, as `support_friction` (zero value and derivatives);
 - the point supports of a support pressure $\beta > 0$ (`PushSystem.support_pressure`):
   per-node formulas differentiated by hand (`_node_jet`), with the vertices as nodes
   and unit weights (the vertex term is the gradient of $\sum_i |v_i|$); a vertex with
   $v_i = 0$ contributes zero, as in `support_friction`. The jet is exact wherever
   every $v_i \ne 0$ (there the vertex term is smooth).
+
+No nested automatic differentiation is left: on XLA's CPU backend, where a trial runs
+as a sequence of small kernels, that made the jet a third of the observer's cost.
+Nested `jax.jacfwd` through `support_friction` is the reference in the tests.
 
 The branch is a `lax.cond`: one branch runs for a single sample, which is how the
 trials run on CPU (`lax.map`); under `vmap` with a batched predicate XLA evaluates
