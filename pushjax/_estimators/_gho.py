@@ -391,8 +391,10 @@ def _damped_solve(b_hat: Array, rhs: Array, mu2) -> Array:
     """`(B̂ᵀB̂ + μ² I)⁻¹ B̂ᵀ r`, for a 1×1 or 2×2 `B̂`, in closed form."""
     if b_hat.shape == (1, 1):
         return b_hat[0] * rhs[0] / (b_hat[0, 0] ** 2 + mu2)
-    m = b_hat.T @ b_hat + mu2 * jnp.eye(2)
-    g = b_hat.T @ rhs
+    # Products and sums, not `@`: each small matrix product is a kernel of its own on
+    # XLA's CPU backend.
+    m = jnp.sum(b_hat[:, :, None] * b_hat[:, None, :], axis=0) + mu2 * jnp.eye(2)
+    g = jnp.sum(b_hat * rhs[:, None], axis=0)
     det = m[0, 0] * m[1, 1] - m[0, 1] * m[1, 0]  # >= mu2**2 > 0
     return jnp.stack([m[1, 1] * g[0] - m[0, 1] * g[1], m[0, 0] * g[1] - m[1, 0] * g[0]]) / det
 
@@ -416,8 +418,8 @@ def _correction(obs: GHOObserver, jac: Array, error) -> GHOCorrection:
     if obs.inverse == "damped":
         mu2 = mu2 + obs.damping**2 * jnp.maximum(1.0 - (sigma / obs.damping_threshold) ** 2, 0.0)
     d_free = col_scale * _damped_solve(b_hat, rhs_hat, mu2)
-    delta = jnp.zeros(n).at[0].set(d_s).at[2].set(d_w)
-    delta = delta.at[jnp.array(free)].set(d_free)
+    # δ = (δ_s, δ_u, δ_ω[, δ_vT]), stacked (an indexed `.at[].set` is a scatter loop).
+    delta = jnp.stack([d_s, d_free[0], d_w, *d_free[1:]])
     return GHOCorrection(delta=delta, sigma=sigma, damping=jnp.sqrt(mu2))
 
 

@@ -31,7 +31,7 @@ from typing import NamedTuple
 import jax.numpy as jnp
 
 from .._types import Array, ContactState
-from ._friction import support_friction
+from ._friction import _dot2, support_friction
 from ._system import PushSystem
 
 __all__ = [
@@ -133,9 +133,7 @@ def finger_in_contact_frame(system: PushSystem, s, v_F, a_F) -> FingerInputs:
     normal components are $v_{FN} = -v_{Fn}$, $a_{FN} = -a_{Fn}$.)
     """
     _, n, tangent = contact_frame(system, s)
-    return FingerInputs(
-        jnp.dot(v_F, tangent), jnp.dot(v_F, n), jnp.dot(a_F, tangent), jnp.dot(a_F, n)
-    )
+    return FingerInputs(_dot2(v_F, tangent), _dot2(v_F, n), _dot2(a_F, tangent), _dot2(a_F, n))
 
 
 def contact_friction(system: PushSystem, u, omega, v_T, v_n) -> tuple[Array, Array, Array]:
@@ -163,7 +161,7 @@ def contact_friction(system: PushSystem, u, omega, v_T, v_n) -> tuple[Array, Arr
     force, torque = support_friction(
         system.polygon, v_body, omega, system.support_mu, system.gravity, system.support_pressure
     )
-    return -jnp.dot(force, t_b), jnp.dot(force, n_b), torque
+    return -_dot2(force, t_b), _dot2(force, n_b), torque
 
 
 def _common(system: PushSystem, state: ContactState, v_F, a_F, friction=None):
@@ -271,7 +269,7 @@ def rolling_vector_field(
     $f_n \ge 0$ and $|f_t| \le \mu_c f_n$; this function does not check that.
     """
     s, u, omega = state
-    v_T = jnp.dot(v_F, contact_frame(system, s)[2]) + system.d * omega
+    v_T = _dot2(v_F, contact_frame(system, s)[2]) + system.d * omega
     s_dot, u_dot, omega_dot, _, force = _rolling(
         system, jnp.stack([s, u, omega, v_T]), v_F, a_F, friction
     )
@@ -334,7 +332,7 @@ def slip_velocity(system: PushSystem, state: ContactState, v_F) -> Array:
     **Returns** the slip velocity, cm/s (a scalar).
     """
     s, _, omega, v_T = state
-    return v_T - system.d * omega - jnp.dot(v_F, contact_frame(system, s)[2])
+    return v_T - system.d * omega - _dot2(v_F, contact_frame(system, s)[2])
 
 
 def sliding_denominator(system: PushSystem, mode, u) -> Array:

@@ -104,6 +104,12 @@ def _rot90(v):
     return jnp.stack([-v[..., 1], v[..., 0]], axis=-1)
 
 
+def _dot2(a, b):
+    """`a · b` of 2-vectors, written out: `jnp.dot` is a kernel of its own on XLA's CPU
+    backend, where a trial runs as a sequence of small kernels."""
+    return a[0] * b[0] + a[1] * b[1]
+
+
 def _cross(a, b):
     return a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
 
@@ -154,7 +160,7 @@ def _integrals_closed(polygon: Polygon, velocity: Array, omega: Array):
     c = _rot90(velocity) / omega
     g, h = _g_and_h(polygon.ccw_vertices, c)
     sgn = jnp.sign(omega)
-    return sgn * _rot90(g), sgn * (h + jnp.dot(c, g))
+    return sgn * _rot90(g), sgn * (h + _dot2(c, g))
 
 
 def _far_field_matrix(polygon: Polygon) -> Array:
@@ -219,15 +225,19 @@ def _uniform_support_friction(polygon: Polygon, velocity: Array, omega: Array, m
     # Double-where: each branch sees inputs where its formula is finite, so the
     # unselected branch cannot put NaN into the gradient of the selected one.
     # Closed form divides by omega (NaN at omega = 0): give it a centre at the centroid.
-    v_near = jnp.where(far | at_rest, 0.0, velocity)
-    w_near = jnp.where(far | at_rest, 1.0, omega)
     # The expansion divides by |v| and converges for |ω| R < |v|: give it a translation.
-    v_far = jnp.where(far, velocity, jnp.array([1.0, 0.0]))
-    w_far = jnp.where(far, omega, 0.0)
-    lin_c, ang_c = _integrals_closed(polygon, v_near, w_near)
-    lin_q, ang_q = _integrals_far_field(polygon, v_far, w_far)
-    lin = jnp.where(far, lin_q, lin_c)
-    ang = jnp.where(far, ang_q, ang_c)
+    # A `lax.cond`: one sample runs one branch (the trials on CPU, one after another),
+    # and its guards inside it; under `vmap` with a batched `far` both run and are
+    # selected, as with `where`, each with its guards.
+    lin, ang = jax.lax.cond(
+        far,
+        lambda: _integrals_far_field(
+            polygon, jnp.where(far, velocity, jnp.array([1.0, 0.0])), jnp.where(far, omega, 0.0)
+        ),
+        lambda: _integrals_closed(
+            polygon, jnp.where(far | at_rest, 0.0, velocity), jnp.where(far | at_rest, 1.0, omega)
+        ),
+    )
     scale = -mu * gravity / polygon.area
     force = jnp.where(at_rest, 0.0, scale * lin)
     torque = jnp.where(at_rest, 0.0, scale * ang)

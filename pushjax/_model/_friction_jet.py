@@ -54,7 +54,7 @@ import numpy as np
 from jax import lax
 
 from .._types import Array
-from ._friction import _COEFFICIENTS, FAR_FIELD_RATIO, _g_and_h, _powers
+from ._friction import _COEFFICIENTS, FAR_FIELD_RATIO, _powers
 from ._geometry import MOMENT_ORDER, Polygon
 from ._system import PushSystem
 
@@ -122,33 +122,68 @@ def _g_and_h_jet(ccw_vertices: Array, c: Array):
 
     **Returns** `(value (3,), jacobian (3, 2), hessian (3, 2, 2))`.
     """
-    g, h_value = _g_and_h(ccw_vertices, c)
     a = ccw_vertices - c
     b = jnp.roll(ccw_vertices, -1, axis=0) - c
     chord = b - a
-    t = chord / jnp.sqrt(jnp.sum(chord * chord, axis=-1))[:, None]
-    e = jnp.stack([t[:, 1], -t[:, 0]], axis=-1)  # outward normal of a ccw edge
-    h = a[:, 0] * t[:, 1] - a[:, 1] * t[:, 0]
-    tau_a, tau_b = jnp.sum(a * t, axis=-1), jnp.sum(b * t, axis=-1)
-    r_a, inv_a = _radius(jnp.sum(a * a, axis=-1))
-    r_b, inv_b = _radius(jnp.sum(b * b, axis=-1))
+    inv_len = lax.rsqrt(chord[:, 0] * chord[:, 0] + chord[:, 1] * chord[:, 1])
+    tx, ty = chord[:, 0] * inv_len, chord[:, 1] * inv_len
+    ex, ey = ty, -tx  # outward normal of a ccw edge
+    h = a[:, 0] * ty - a[:, 1] * tx
+    tau_a, tau_b = a[:, 0] * tx + a[:, 1] * ty, b[:, 0] * tx + b[:, 1] * ty
+    r_a, inv_a = _radius(a[:, 0] * a[:, 0] + a[:, 1] * a[:, 1])
+    r_b, inv_b = _radius(b[:, 0] * b[:, 0] + b[:, 1] * b[:, 1])
     # asinh is odd: take the log on the side where the edge's larger end is positive.
-    side = jnp.where(tau_a + tau_b >= 0, 1.0, -1.0)
-    i0 = side * (_edge_log(side * tau_b, r_b, h) - _edge_log(side * tau_a, r_a, h))
-    d_tau_r = tau_b * inv_b - tau_a * inv_a
-    n_integral = (r_b - r_a)[:, None] * t + (h * i0)[:, None] * e
-    dg = -jnp.einsum("ei,ej->ij", n_integral, e)
-    tt = jnp.einsum("ei,ek->eik", t, t)
-    ee = jnp.einsum("ei,ek->eik", e, e)
-    te = jnp.einsum("ei,ek->eik", t, e)
-    projector = (
-        d_tau_r[:, None, None] * tt
-        + (i0 - d_tau_r)[:, None, None] * ee
-        + (h * (inv_b - inv_a))[:, None, None] * (te + jnp.swapaxes(te, 1, 2))
+    # Both sides are exact formulas, selected whole by one predicate: XLA may recompute
+    # the predicate in several fused kernels, rounded differently when τ_a + τ_b ≈ 0,
+    # and a sign chosen apart from its logs would then be wrong, not just inexact.
+    i0 = jnp.where(
+        tau_a + tau_b >= 0,
+        _edge_log(tau_b, r_b, h) - _edge_log(tau_a, r_a, h),
+        _edge_log(-tau_a, r_a, h) - _edge_log(-tau_b, r_b, h),
     )
-    d2g = jnp.einsum("eik,ej->ijk", projector, e)
-    value = jnp.concatenate([g, h_value[None]])
-    return value, jnp.concatenate([dg, -g[None, :]]), jnp.concatenate([d2g, -dg[None]])
+    d_r, d_tau_r = r_b - r_a, tau_b * inv_b - tau_a * inv_a
+    # The values, from the same terms: G = Σ (h² I₀ e + h Δr t)/2 and
+    # H = Σ (h Δ(τ r) + h³ I₀)/6 (`pushjax._friction._g_and_h`, asinh(τ/|h|) differences
+    # as I₀).
+    hhi = h * h * i0
+    # ∫ n dτ = Δr t + h I₀ e, and the projector ∫ (I - n nᵀ)/r dτ (symmetric).
+    nx, ny = d_r * tx + h * i0 * ex, d_r * ty + h * i0 * ey
+    p_ee, p_te = i0 - d_tau_r, h * (inv_b - inv_a)
+    p00 = d_tau_r * tx * tx + p_ee * ex * ex + 2.0 * p_te * tx * ex
+    p01 = d_tau_r * tx * ty + p_ee * ex * ey + p_te * (tx * ey + ex * ty)
+    p11 = d_tau_r * ty * ty + p_ee * ey * ey + 2.0 * p_te * ty * ey
+    # Every per-edge term in one array, summed over the edges at once (one reduction).
+    terms = jnp.stack(
+        [
+            0.5 * (hhi * ex + h * d_r * tx),
+            0.5 * (hhi * ey + h * d_r * ty),
+            (h * (tau_b * r_b - tau_a * r_a) + h * hhi) / 6.0,
+            -nx * ex,
+            -nx * ey,
+            -ny * ex,
+            -ny * ey,
+            p00 * ex,
+            p00 * ey,
+            p01 * ex,
+            p01 * ey,
+            p11 * ex,
+            p11 * ey,
+        ]
+    )
+    (gx, gy, h_value, g00, g01, g10, g11, q00x, q00y, q01x, q01y, q11x, q11y) = jnp.sum(
+        terms, axis=1
+    )
+    value = jnp.stack([gx, gy, h_value])
+    jac = jnp.stack([jnp.stack([g00, g01]), jnp.stack([g10, g11]), -jnp.stack([gx, gy])])
+    # d²G_i/dc_j dc_k = Σ P_ik e_j.
+    hess = jnp.stack(
+        [
+            jnp.stack([jnp.stack([q00x, q01x]), jnp.stack([q00y, q01y])]),
+            jnp.stack([jnp.stack([q01x, q11x]), jnp.stack([q01y, q11y])]),
+            -jac[:2],
+        ]
+    )
+    return value, jac, hess
 
 
 def _closed_jet(polygon: Polygon, velocity: Array, omega: Array):
@@ -351,10 +386,13 @@ def _node_jet(nodes: Array, weights: Array, velocity: Array, omega: Array):
     nx, ny = yx * inv, yy * inv
     g = jnp.stack([nx, ny, qx * ny - qy * nx], axis=-1)  # (m, 3)
     p = jnp.stack([-ny, nx, qx * nx + qy * ny], axis=-1)
-    value = weights @ g
-    jac = jnp.einsum("i,ij,ik->jk", weights * inv, p, p)
-    m = jnp.einsum("i,ij,ik,il->jkl", weights * inv * inv, p, p, g)  # symmetric in (j, k)
-    hess = -(m + jnp.transpose(m, (0, 2, 1)) + jnp.transpose(m, (2, 0, 1)))
+    # Sums over the nodes as products and sums (fused reductions on XLA's CPU backend;
+    # einsum would be several small matrix products).
+    w1, w2 = (weights * inv)[:, None, None], (weights * inv * inv)[:, None, None, None]
+    value = jnp.sum(weights[:, None] * g, axis=0)
+    jac = jnp.sum(w1 * p[:, :, None] * p[:, None, :], axis=0)
+    m = jnp.sum(w2 * p[:, :, None, None] * p[:, None, :, None] * g[:, None, None, :], axis=0)
+    hess = -(m + jnp.transpose(m, (0, 2, 1)) + jnp.transpose(m, (2, 0, 1)))  # m sym. in (j, k)
     return value, jac, hess
 
 
@@ -384,20 +422,21 @@ def support_friction_jet(polygon: Polygon, velocity, omega, mu, gravity=981.0, p
     at_rest = (speed2 == 0.0) & (omega == 0.0)
     far = (speed2 > (FAR_FIELD_RATIO * polygon.circumradius * omega) ** 2) & ~at_rest
     # Double-where, as in support_friction: the closed form divides by ω (NaN at ω = 0)
-    # and the quadrature normalises v_q (NaN where it vanishes); under vmap both
-    # branches run, so each sees inputs where it is finite.
-    v_near = jnp.where(far | at_rest, 0.0, velocity)
-    w_near = jnp.where(far | at_rest, 1.0, omega)
-    v_far = jnp.where(far, velocity, jnp.array([1.0, 0.0]))
-    w_far = jnp.where(far, omega, 0.0)
+    # and the expansion by |v|; under vmap both branches run, so each sees inputs where
+    # it is finite. The guards sit inside the branches: one sample runs only its own.
     value, jac, hess = lax.cond(
         far,
-        lambda: _far_jet(polygon, v_far, w_far),
-        lambda: _closed_jet(polygon, v_near, w_near),
+        lambda: _far_jet(
+            polygon, jnp.where(far, velocity, jnp.array([1.0, 0.0])), jnp.where(far, omega, 0.0)
+        ),
+        lambda: _closed_jet(
+            polygon, jnp.where(far | at_rest, 0.0, velocity), jnp.where(far | at_rest, 1.0, omega)
+        ),
     )
     scale = jnp.where(at_rest, 0.0, -mu * gravity / polygon.area)
     # The point supports at the vertices (zero at rest: every v_i = 0 there). Mixed as
-    # in support_friction, so that β = 0 gives the uniform jet bit for bit.
+    # in support_friction, so that β = 0 gives the uniform jet bit for bit (and
+    # derivatives in β stay true there: the vertex jet is always computed).
     pressure = jnp.asarray(pressure, dtype=float)
     vertices = polygon.ccw_vertices
     point = _node_jet(vertices, jnp.ones(vertices.shape[0]), velocity, omega)
@@ -461,13 +500,22 @@ def friction_jet(system: PushSystem, v_T, v_n, omega) -> FrictionJet:
         [[-t_b[0], -t_b[1], 0.0], [n_b[0], n_b[1], 0.0], [0.0, 0.0, 1.0]], dtype=float
     )
     z = jnp.stack([jnp.asarray(v_T, float), jnp.asarray(v_n, float), jnp.asarray(omega, float)])
-    y = lin_in @ z
+    y = jnp.sum(lin_in * z[None, :], axis=1)
     value, jac, hess = support_friction_jet(
         system.polygon, y[:2], y[2], system.support_mu, system.gravity, system.support_pressure
     )
+    # The congruences P value, P J L and P H[L ·, L ·] as products and sums (one fused
+    # reduction each on XLA's CPU backend, where `@`/einsum are several small kernels).
+    p4 = lin_out[:, :, None, None]
     return FrictionJet(
         centre=z,
-        value=lin_out @ value,
-        jacobian=lin_out @ jac @ lin_in,
-        hessian=jnp.einsum("po,ojk,ja,kb->pab", lin_out, hess, lin_in, lin_in),
+        value=jnp.sum(lin_out * value[None, :], axis=1),
+        jacobian=jnp.sum(p4 * jac[None, :, :, None] * lin_in[None, None], axis=(1, 2)),
+        hessian=jnp.sum(
+            p4[..., None, None]
+            * hess[None, :, :, None, :, None]
+            * lin_in[None, None, :, :, None, None]
+            * lin_in[None, None, None, None],
+            axis=(1, 2, 4),
+        ),
     )
