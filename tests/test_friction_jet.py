@@ -20,7 +20,7 @@ import pytest
 
 import pushjax
 from pushjax import PAPER_HEPTAGON
-from pushjax._model._friction import FAR_FIELD_RATIO
+from pushjax._model._friction import FAR_FIELD_RATIO, _integrals_far_field
 
 SYSTEM = pushjax.PushSystem(PAPER_HEPTAGON, edge=0, support_mu=0.3, contact_mu=0.0)
 RADIUS = float(SYSTEM.polygon.circumradius)
@@ -54,9 +54,29 @@ POINTS = [
 ]
 
 
+def _far_reference(z):
+    """Nested autodiff of `support_friction`'s far-field expansion itself, in the
+    contact frame (as `contact_friction`): the accurate reference just inside the
+    switch (the centre at 0.999 of the switch radius, where `support_friction` takes
+    the closed form), where the expansion still converges (|P| = 0.1001, error
+    ~1e-12) while the closed form's second derivatives lose up to ~6e-9 relative to
+    cancellation (H + c·G; measured against this expansion)."""
+    t_b, n_b = SYSTEM.edge_tangent, SYSTEM.edge_normal
+    scale = -SYSTEM.support_mu * SYSTEM.gravity / SYSTEM.polygon.area
+
+    def f(z):
+        lin, ang = _integrals_far_field(SYSTEM.polygon, -z[0] * t_b + z[1] * n_b, z[2])
+        force = scale * lin
+        return jnp.stack([-jnp.dot(force, t_b), jnp.dot(force, n_b), scale * ang])
+
+    return f(z), jax.jacfwd(f)(z), jax.jacfwd(jax.jacfwd(f))(z)
+
+
 @pytest.mark.parametrize("z", POINTS)
 def test_jet_matches_nested_autodiff(z):
     got, ref = _both(jnp.array(z))
+    if z == POINTS[5]:  # just inside the switch: the closed form's Hessian is the worse
+        ref = jax.jit(_far_reference)(jnp.array(z))
     # The near-field closed form in c = Jv/ω loses digits by cancellation, more for each
     # derivative: up to 1.5e-13 (Jacobian) and 5e-12 (Hessian) relative at these points.
     for g, r, tol in zip(got, ref, (1e-13, 1e-11, 1e-9), strict=True):

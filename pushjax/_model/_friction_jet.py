@@ -50,11 +50,10 @@ from __future__ import annotations
 from typing import NamedTuple
 
 import jax.numpy as jnp
-import numpy as np
 from jax import lax
 
 from .._types import Array
-from ._friction import _COEFFICIENTS, FAR_FIELD_RATIO, _powers
+from ._friction import _COEFFICIENTS, FAR_FIELD_RATIO, _edge_terms, _g_and_h_terms, _powers
 from ._geometry import MOMENT_ORDER, Polygon
 from ._system import PushSystem
 
@@ -75,29 +74,7 @@ def _quadratic(value, jac, hess, centre):
     return model
 
 
-#: Floor of `τ + |p|` in `_edge_log` (cm): reached only when the centre lies on an edge
-#: or a vertex, where the second derivatives of G are infinite (a log singularity);
-#: the floor keeps them finite there (about 690 times an edge's normal dyad).
-_TINY = 1e-300
-
-
-def _radius(r2: Array) -> tuple[Array, Array]:
-    """`(|p|, 1/|p|)` from `|p|²`, both 0 at `p = 0` (double-where: finite derivatives)."""
-    pos = r2 > 0
-    r = jnp.where(pos, jnp.sqrt(jnp.where(pos, r2, 1.0)), 0.0)
-    return r, jnp.where(pos, 1.0 / jnp.where(pos, r, 1.0), 0.0)
-
-
-def _edge_log(tau: Array, r: Array, h: Array) -> Array:
-    """`log(τ + r)`, `r = √(τ² + h²)`, without cancellation: `h²/(r - τ)` for `τ < 0`;
-    floored at `_TINY` (the centre on the edge's segment), with zero derivative there."""
-    neg = tau < 0
-    plus = jnp.where(neg, h * h / jnp.where(neg, r - tau, 1.0), tau + r)
-    ok = plus > _TINY
-    return jnp.where(ok, jnp.log(jnp.where(ok, plus, 1.0)), np.log(_TINY))
-
-
-def _g_and_h_jet(ccw_vertices: Array, c: Array):
+def _g_and_h_jet(polygon: Polygon, c: Array):
     r"""Value, Jacobian and Hessian in $c$ of $(G_x, G_y, H)$, in closed form.
 
     $G(c) = \int_B (q-c)/|q-c|\,dA$ and $H(c) = \int_B |q-c|\,dA$ (values from
@@ -114,50 +91,29 @@ def _g_and_h_jet(ccw_vertices: Array, c: Array):
     and $\int (I - nn^\top)/r\,d\tau = \Delta(\tau/r)\,tt^\top
     + (I_0 - \Delta(\tau/r))\,ee^\top + h\Delta(1/r)\,(te^\top + et^\top)$, with
     $I_0 = \Delta\operatorname{asinh}(\tau/|h|) = \Delta\log(\tau + r)$ (evaluated on
-    the side of the edge's larger end, `_edge_log`, so that it stays finite on the
-    edge's line, $h = 0$). Exact where the centre is off the polygon's boundary; on
-    it the second derivatives are infinite and come out large but finite (`_TINY`).
-    A third of the cost of nested forward differentiation of the value for one
-    sample, a fifth under `vmap` (2.3 against 7.3 µs, 2.8 against 12.8 µs per sample).
+    the side of the edge's larger end, so that it stays finite on the edge's line,
+    $h = 0$; `pushjax._friction._edge_terms`). Exact where the centre is off the
+    polygon's boundary; on it the second derivatives are infinite and come out large
+    but finite (the floor `pushjax._friction._TINY`). The terms of every edge, the
+    values' too, are summed in one reduction.
 
     **Returns** `(value (3,), jacobian (3, 2), hessian (3, 2, 2))`.
     """
-    a = ccw_vertices - c
-    b = jnp.roll(ccw_vertices, -1, axis=0) - c
-    chord = b - a
-    inv_len = lax.rsqrt(chord[:, 0] * chord[:, 0] + chord[:, 1] * chord[:, 1])
-    tx, ty = chord[:, 0] * inv_len, chord[:, 1] * inv_len
+    e = _edge_terms(polygon, c)
+    tx, ty, h, i0 = e.tx, e.ty, e.h, e.i0
     ex, ey = ty, -tx  # outward normal of a ccw edge
-    h = a[:, 0] * ty - a[:, 1] * tx
-    tau_a, tau_b = a[:, 0] * tx + a[:, 1] * ty, b[:, 0] * tx + b[:, 1] * ty
-    r_a, inv_a = _radius(a[:, 0] * a[:, 0] + a[:, 1] * a[:, 1])
-    r_b, inv_b = _radius(b[:, 0] * b[:, 0] + b[:, 1] * b[:, 1])
-    # asinh is odd: take the log on the side where the edge's larger end is positive.
-    # Both sides are exact formulas, selected whole by one predicate: XLA may recompute
-    # the predicate in several fused kernels, rounded differently when τ_a + τ_b ≈ 0,
-    # and a sign chosen apart from its logs would then be wrong, not just inexact.
-    i0 = jnp.where(
-        tau_a + tau_b >= 0,
-        _edge_log(tau_b, r_b, h) - _edge_log(tau_a, r_a, h),
-        _edge_log(-tau_a, r_a, h) - _edge_log(-tau_b, r_b, h),
-    )
-    d_r, d_tau_r = r_b - r_a, tau_b * inv_b - tau_a * inv_a
-    # The values, from the same terms: G = Σ (h² I₀ e + h Δr t)/2 and
-    # H = Σ (h Δ(τ r) + h³ I₀)/6 (`pushjax._friction._g_and_h`, asinh(τ/|h|) differences
-    # as I₀).
-    hhi = h * h * i0
+    d_r, d_tau_r = e.r_b - e.r_a, e.tau_b * e.inv_b - e.tau_a * e.inv_a
     # ∫ n dτ = Δr t + h I₀ e, and the projector ∫ (I - n nᵀ)/r dτ (symmetric).
     nx, ny = d_r * tx + h * i0 * ex, d_r * ty + h * i0 * ey
-    p_ee, p_te = i0 - d_tau_r, h * (inv_b - inv_a)
+    p_ee, p_te = i0 - d_tau_r, h * (e.inv_b - e.inv_a)
     p00 = d_tau_r * tx * tx + p_ee * ex * ex + 2.0 * p_te * tx * ex
     p01 = d_tau_r * tx * ty + p_ee * ex * ey + p_te * (tx * ey + ex * ty)
     p11 = d_tau_r * ty * ty + p_ee * ey * ey + 2.0 * p_te * ty * ey
     # Every per-edge term in one array, summed over the edges at once (one reduction).
+    # (G, H)'s own terms first (`pushjax._friction._g_and_h`).
     terms = jnp.stack(
         [
-            0.5 * (hhi * ex + h * d_r * tx),
-            0.5 * (hhi * ey + h * d_r * ty),
-            (h * (tau_b * r_b - tau_a * r_a) + h * hhi) / 6.0,
+            *_g_and_h_terms(e),
             -nx * ex,
             -nx * ey,
             -ny * ex,
@@ -199,7 +155,7 @@ def _closed_jet(polygon: Polygon, velocity: Array, omega: Array):
     q = 1.0 / omega
     vx, vy = velocity[0], velocity[1]
     c0 = jnp.stack([-vy, vx]) / omega  # as support_friction: H + c·G cancels
-    u, uc, ucc = _g_and_h_jet(polygon.ccw_vertices, c0)
+    u, uc, ucc = _g_and_h_jet(polygon, c0)
     zero = jnp.zeros_like(q)
     q2, q3 = q * q, q * q * q
     # Dc[a, i] = ∂c_a/∂y_i and D²c[a, i, k], y = (v_x, v_y, ω).
