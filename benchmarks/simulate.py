@@ -300,12 +300,6 @@ def time_pushjax(name, system, push, states, tol, args):
     repeats = args.repeats if n <= 1000 else 1
     runs = []
 
-    def timed(fn, *a):
-        w0, c0 = clocks()
-        out = jax.block_until_ready(fn(*a))
-        w1, c1 = clocks()
-        return out, (w1 - w0, c1 - c0)
-
     if library:
         log(f"{name}: pushjax N={n}: simulate_batch, chunks of {args.chunk}, {ndev} devices")
 
@@ -323,7 +317,7 @@ def time_pushjax(name, system, push, states, tol, args):
             )
 
         x0 = np.asarray(states)
-        _, first = timed(fn, x0)
+        _, first = _timed(fn, x0)
         temp = None
     else:
         fn = batched_simulate(
@@ -336,7 +330,7 @@ def time_pushjax(name, system, push, states, tol, args):
         first = (time.perf_counter() - t0, None)
         temp = int(fn.memory_analysis().temp_size_in_bytes)
     for k in range(repeats):
-        traj, run = timed(fn, x0)
+        traj, run = _timed(fn, x0)
         runs.append(run)
         log(f"{name}: pushjax N={n}: run {k + 1}/{repeats}: {run[0]:.3f} s wall, {run[1]:.3f} CPU")
     wall, cpu = min(r[0] for r in runs), min(r[1] for r in runs)
@@ -427,16 +421,18 @@ def time_previous(rev, name, tol, sizes, args):
 
 
 # ----------------------------------------------------------------------------- profile
+def _timed(fn, *a):
+    """`fn(*a)`, waited for, and its `(wall, CPU)` seconds."""
+    w0, c0 = clocks()
+    out = jax.block_until_ready(fn(*a))
+    w1, c1 = clocks()
+    return out, (w1 - w0, c1 - c0)
+
+
 def _best_time(fn, *a, repeats=3) -> tuple[float, float]:
     """Best (wall, CPU) seconds of `fn(*a)` after a warm-up call."""
     jax.block_until_ready(fn(*a))
-    best = (math.inf, math.inf)
-    for _ in range(repeats):
-        w0, c0 = clocks()
-        jax.block_until_ready(fn(*a))
-        w1, c1 = clocks()
-        best = min(best, (w1 - w0, c1 - c0))
-    return best
+    return min(_timed(fn, *a)[1] for _ in range(repeats))
 
 
 def _previous_far_field(poly, velocity, omega):

@@ -112,10 +112,6 @@ def _dot2(a, b):
     return a[0] * b[0] + a[1] * b[1]
 
 
-def _cross(a, b):
-    return a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
-
-
 #: Floor of `τ + |p|` in `_edge_log` (cm): reached only when the centre lies on an edge
 #: or a vertex, where the second derivatives of G are infinite (a log singularity);
 #: the floor keeps them finite there (about 690 times an edge's normal dyad).

@@ -65,6 +65,13 @@ def _layout(num_trials: int, num_devices: int, chunk: int | None) -> tuple[int, 
 
 
 @functools.lru_cache(maxsize=32)
+def _mesh(devices: tuple) -> jax.sharding.Mesh:
+    """The 1-D mesh `("trials",)` over `devices`: one object for the program and for the
+    sharding of its input."""
+    return jax.sharding.Mesh(np.array(devices), ("trials",))
+
+
+@functools.lru_cache(maxsize=32)
 def _program(devices: tuple, chunks: int, chunk: int, options: tuple):
     """The jitted batch program for this device layout and `simulate` options: a
     `shard_map` over `devices` (or the plain program on one) of `lax.map` over
@@ -86,7 +93,7 @@ def _program(devices: tuple, chunks: int, chunk: int, options: tuple):
     if len(devices) == 1:
         body = per_device
     else:
-        mesh = jax.sharding.Mesh(np.array(devices), ("trials",))
+        mesh = _mesh(devices)
 
         def body(dynamic, static, states, duration):
             # check_vma=False: diffrax's `error_if` branches do not carry shard_map's
@@ -169,8 +176,8 @@ def simulate_batch(
     if total > n:
         states = jnp.concatenate([states, jnp.broadcast_to(states[-1], (total - n, 4))])
     if len(devices) > 1:
-        mesh = jax.sharding.Mesh(np.array(devices), ("trials",))
-        states = jax.device_put(states, jax.sharding.NamedSharding(mesh, PartitionSpec("trials")))
+        sharding = jax.sharding.NamedSharding(_mesh(devices), PartitionSpec("trials"))
+        states = jax.device_put(states, sharding)
     else:
         states = jax.device_put(states, devices[0])
     dynamic, static = eqx.partition((system, push), eqx.is_array)
