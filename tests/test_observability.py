@@ -220,13 +220,8 @@ def test_fields_match_the_simulator(kind, mu):
         return x_dot[:4], pushjax.sliding_vector_field(system, x[:4], v_F, a_F, sigma_mu)[0]
 
     x_dot, ref = both(states, a)
-    # Two formulations of one field (|x_dot| up to ~1e2): round-off. Not to 1e-12:
-    # support friction's closed form cancels near the far-field switch (H + c·G, the
-    # centre at up to 10 circumradii; one of these states has it at 8), where it is
-    # accurate to ~1e-13 of |F| (against 40-digit mpmath: 4e-11 cm²/s² of a torque of
-    # 36, with |F| = 291), and the two formulations round their inputs and compiled
-    # kernels differently: measured 7.8e-12 relative in ω̇.
-    np.testing.assert_allclose(x_dot, ref, rtol=1e-10, atol=1e-10)
+    # Two formulations of one field (|x_dot| up to ~1e2): round-off.
+    np.testing.assert_allclose(x_dot, ref, rtol=1e-12, atol=1e-12)
 
 
 def test_erratum_finger_velocity_drift_from_the_contact_frame():

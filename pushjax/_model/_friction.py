@@ -72,8 +72,6 @@ gives bit for bit the uniform law.
 
 from __future__ import annotations
 
-from typing import NamedTuple
-
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -112,111 +110,55 @@ def _dot2(a, b):
     return a[0] * b[0] + a[1] * b[1]
 
 
-#: Floor of `τ + |p|` in `_edge_log` (cm): reached only when the centre lies on an edge
-#: or a vertex, where the second derivatives of G are infinite (a log singularity);
-#: the floor keeps them finite there (about 690 times an edge's normal dyad).
-_TINY = 1e-300
+def _cross(a, b):
+    return a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
 
 
-def _radius(r2: Array) -> tuple[Array, Array]:
-    """`(|p|, 1/|p|)` from `|p|²`, both 0 at `p = 0` (double-where: finite derivatives)."""
-    pos = r2 > 0
-    r = jnp.where(pos, jnp.sqrt(jnp.where(pos, r2, 1.0)), 0.0)
-    return r, jnp.where(pos, 1.0 / jnp.where(pos, r, 1.0), 0.0)
-
-
-def _edge_log(tau: Array, r: Array, h: Array) -> Array:
-    """`log(τ + r)`, `r = √(τ² + h²)`, without cancellation: `h²/(r - τ)` for `τ < 0`;
-    floored at `_TINY` (the centre on the edge's segment), with zero derivative there."""
-    neg = tau < 0
-    plus = jnp.where(neg, h * h / jnp.where(neg, r - tau, 1.0), tau + r)
-    ok = plus > _TINY
-    return jnp.where(ok, jnp.log(jnp.where(ok, plus, 1.0)), np.log(_TINY))
-
-
-class _EdgeTerms(NamedTuple):
-    """Per-edge geometry of a polygon seen from a point `c`, each `(n,)`: the ccw
-    edge's direction `(tx, ty)`, the signed distance `h` of `c` from its line, the
-    ends' coordinates `τ` along it and distances `r` (with `1/r`, 0 at `r = 0`) from
-    `c`, and `i0` $= \\Delta\\operatorname{asinh}(\\tau/|h|) = \\Delta\\log(\\tau + r)$."""
-
-    tx: Array
-    ty: Array
-    h: Array
-    tau_a: Array
-    tau_b: Array
-    r_a: Array
-    r_b: Array
-    inv_a: Array
-    inv_b: Array
-    i0: Array
-
-
-def _edge_terms(polygon: Polygon, c: Array) -> _EdgeTerms:
-    """The `_EdgeTerms` of every edge of `polygon` from the point `c` (body frame).
-
-    `i0` is the log form, evaluated on the side of the edge's larger end (`asinh` is
-    odd), so that it is accurate, and finite on the edge's line (h = 0, where the
-    asinh form is 0/0); `_edge_log` floors it on the edge itself.
-    """
-    vertices = polygon.ccw_vertices
-    a = vertices - c
-    b = jnp.roll(vertices, -1, axis=0) - c
-    # The direction from the shifted ends, not the polygon's own: h and τ are then
-    # consistent with the rounded a and b, which far centres (|c| ~ 10 R) need, as
-    # H + c·G cancels there (with exact directions the jet's Hessian lost 60x).
-    chord = b - a
-    inv_len = jax.lax.rsqrt(chord[:, 0] * chord[:, 0] + chord[:, 1] * chord[:, 1])
-    tx, ty = chord[:, 0] * inv_len, chord[:, 1] * inv_len
-    h = a[:, 0] * ty - a[:, 1] * tx
-    tau_a, tau_b = a[:, 0] * tx + a[:, 1] * ty, b[:, 0] * tx + b[:, 1] * ty
-    r_a, inv_a = _radius(a[:, 0] * a[:, 0] + a[:, 1] * a[:, 1])
-    r_b, inv_b = _radius(b[:, 0] * b[:, 0] + b[:, 1] * b[:, 1])
-    # Both sides are exact formulas, selected whole by one predicate: XLA may recompute
-    # the predicate in several fused kernels, rounded differently when τ_a + τ_b ≈ 0,
-    # and a sign chosen apart from its logs would then be wrong, not just inexact.
-    i0 = jnp.where(
-        tau_a + tau_b >= 0,
-        _edge_log(tau_b, r_b, h) - _edge_log(tau_a, r_a, h),
-        _edge_log(-tau_a, r_a, h) - _edge_log(-tau_b, r_b, h),
-    )
-    return _EdgeTerms(tx, ty, h, tau_a, tau_b, r_a, r_b, inv_a, inv_b, i0)
-
-
-def _g_and_h_terms(e: _EdgeTerms) -> list[Array]:
-    """Per-edge terms of `(G_x, G_y, H)` (`_g_and_h`), each `(n,)`."""
-    hhi = e.h * e.h * e.i0
-    hdr = e.h * (e.r_b - e.r_a)
-    return [
-        0.5 * (hhi * e.ty + hdr * e.tx),
-        0.5 * (-hhi * e.tx + hdr * e.ty),
-        (e.h * (e.tau_b * e.r_b - e.tau_a * e.r_a) + e.h * hhi) / 6.0,
-    ]
-
-
-def _g_and_h(polygon: Polygon, c: Array) -> tuple[Array, Array]:
+def _g_and_h(ccw_vertices: Array, c: Array) -> tuple[Array, Array]:
     """Exact `G(c) = ∫(q-c)/|q-c| dA` and `H(c) = ∫|q-c| dA` over a polygon.
 
     Fan of signed triangles `(c, a, b)` for each ccw edge a→b. With `t` the edge
-    direction, `h` the signed distance of `c` from its line, `τ = (·-c)·t`,
-    `R = |·-c|`, `ê = (t_y, -t_x)` (`_edge_terms`):
+    direction, `h = (a-c)×(b-c)/|b-a|`, `τ = (·-c)·t`, `R = |·-c|`, `ê = (t_y, -t_x)`:
 
         H += [h τ R + h³ asinh(τ/|h|)]_a^b / 6
         G += [h² asinh(τ/|h|) ê + h R t]_a^b / 2
 
-    (polar integration about `c`, `τ = |h| tan θ`), with the asinh differences in
-    their log form `i0`, finite for h = 0 (where an edge contributes nothing, while
-    its terms' derivatives in `c` do not vanish). The terms of all edges are summed in
-    one reduction (one kernel on XLA's CPU backend).
+    (polar integration about `c`, `τ = |h| tan θ`). An edge whose line passes through
+    `c` (h = 0) contributes nothing, but its terms' derivatives in `c` do not vanish.
     """
-    g_x, g_y, h_value = jnp.sum(jnp.stack(_g_and_h_terms(_edge_terms(polygon, c))), axis=1)
-    return jnp.stack([g_x, g_y]), h_value
+    a = ccw_vertices - c
+    b = jnp.roll(ccw_vertices, -1, axis=0) - c
+    chord = b - a
+    length = jnp.linalg.norm(chord, axis=-1)
+    t = chord / length[:, None]
+    h = _cross(a, b) / length
+    e_hat = jnp.stack([t[:, 1], -t[:, 0]], axis=-1)
+    degenerate = jnp.abs(h) <= 1e-14 * length
+    # asinh(τ/|h|) is inf/NaN for h = 0. Every term carrying it has a factor h² or h³,
+    # so value and h-derivative of those terms vanish there: zero the asinh only. The
+    # h τ R and h R t terms stay, as their h-derivatives (τ R, R t) do not vanish.
+    abs_h = jnp.where(degenerate, 1.0, jnp.abs(h))
+
+    def bracket(p):
+        tau = jnp.sum(p * t, axis=-1)
+        # |p| has a NaN gradient at p = 0 (c on a vertex); the term vanishes there.
+        r2 = jnp.sum(p * p, axis=-1)
+        r_safe = jnp.sqrt(jnp.where(r2 > 0, r2, 1.0))
+        r = jnp.where(r2 > 0, r_safe, 0.0)
+        ash = jnp.where(degenerate, 0.0, jnp.arcsinh(tau / abs_h))
+        h_term = (h * tau * r + h**3 * ash) / 6.0
+        g_term = (h**2 * ash)[:, None] * e_hat + (h * r)[:, None] * t
+        return h_term, g_term / 2.0
+
+    hb, gb = bracket(b)
+    ha, ga = bracket(a)
+    return jnp.sum(gb - ga, axis=0), jnp.sum(hb - ha)
 
 
 def _integrals_closed(polygon: Polygon, velocity: Array, omega: Array):
     """`(∫v̂ dA, ∫q×v̂ dA)` from the exact `G`, `H`; needs `omega != 0`."""
     c = _rot90(velocity) / omega
-    g, h = _g_and_h(polygon, c)
+    g, h = _g_and_h(polygon.ccw_vertices, c)
     sgn = jnp.sign(omega)
     return sgn * _rot90(g), sgn * (h + _dot2(c, g))
 
@@ -283,19 +225,15 @@ def _uniform_support_friction(polygon: Polygon, velocity: Array, omega: Array, m
     # Double-where: each branch sees inputs where its formula is finite, so the
     # unselected branch cannot put NaN into the gradient of the selected one.
     # Closed form divides by omega (NaN at omega = 0): give it a centre at the centroid.
+    v_near = jnp.where(far | at_rest, 0.0, velocity)
+    w_near = jnp.where(far | at_rest, 1.0, omega)
     # The expansion divides by |v| and converges for |ω| R < |v|: give it a translation.
-    # A `lax.cond`: one sample runs one branch (the trials on CPU, one after another),
-    # and its guards inside it; under `vmap` with a batched `far` both run and are
-    # selected, as with `where`, each with its guards.
-    lin, ang = jax.lax.cond(
-        far,
-        lambda: _integrals_far_field(
-            polygon, jnp.where(far, velocity, jnp.array([1.0, 0.0])), jnp.where(far, omega, 0.0)
-        ),
-        lambda: _integrals_closed(
-            polygon, jnp.where(far | at_rest, 0.0, velocity), jnp.where(far | at_rest, 1.0, omega)
-        ),
-    )
+    v_far = jnp.where(far, velocity, jnp.array([1.0, 0.0]))
+    w_far = jnp.where(far, omega, 0.0)
+    lin_c, ang_c = _integrals_closed(polygon, v_near, w_near)
+    lin_q, ang_q = _integrals_far_field(polygon, v_far, w_far)
+    lin = jnp.where(far, lin_q, lin_c)
+    ang = jnp.where(far, ang_q, ang_c)
     scale = -mu * gravity / polygon.area
     force = jnp.where(at_rest, 0.0, scale * lin)
     torque = jnp.where(at_rest, 0.0, scale * ang)
