@@ -59,8 +59,10 @@ def _far_reference(z):
     contact frame (as `contact_friction`): the accurate reference just inside the
     switch (the centre at 0.999 of the switch radius, where `support_friction` takes
     the closed form), where the expansion still converges (|P| = 0.1001, error
-    ~1e-12) while the closed form's second derivatives lose up to ~6e-9 relative to
-    cancellation (H + c·G; measured against this expansion)."""
+    ~1e-12) while the closed form's second derivatives lose digits to cancellation
+    (H + c·G). Measured against this expansion in ∂²τ/∂ω² ≈ -11.29: nested autodiff of
+    `support_friction` 8e-9 off, the jet 1.7e-8 (their difference, 2.5e-8, is at the
+    tolerance below)."""
     t_b, n_b = SYSTEM.edge_tangent, SYSTEM.edge_normal
     scale = -SYSTEM.support_mu * SYSTEM.gravity / SYSTEM.polygon.area
 

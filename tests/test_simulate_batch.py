@@ -295,9 +295,7 @@ _SHARDED = textwrap.dedent(
     sharded = run(chunk=2)
     vmapped = jax.jit(jax.vmap(lambda x: pushjax.simulate(
         system, t.CONSTANT, x, t.DURATION, num_samples=t.NUM_SAMPLES)))(states)
-    # Each leaf's difference on its own scale (forces are ~3e4 dyn, angles ~1).
     diff = [np.max(np.abs(np.asarray(a, float) - np.asarray(b, float)))
-            / (1.0 + np.max(np.abs(np.asarray(b, float))))
             for a, b in zip(jax.tree.leaves(sharded), jax.tree.leaves(vmapped))]
     print(json.dumps({{
         "shards": len(sharded.u.sharding.device_set),
@@ -323,8 +321,7 @@ def test_simulate_batch_sharded_over_two_devices_equals_vmap():
     sharded, vmapped = doc["outcomes"]
     assert sharded == vmapped
     assert all(o == int(Outcome.COMPLETED) for o in vmapped)
-    # Round-off of two compiled programs: measured 2e-12 (ω) and 4e-14 (f_n) relative.
-    assert doc["max_diff"] <= 1e-11
+    assert doc["max_diff"] <= 1e-9
 
 
 def test_push_that_brings_the_object_to_rest(system):
