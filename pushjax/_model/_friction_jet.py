@@ -97,67 +97,6 @@ def _edge_log(tau: Array, r: Array, h: Array) -> Array:
     return jnp.where(ok, jnp.log(jnp.where(ok, plus, 1.0)), np.log(_TINY))
 
 
-class _EdgeTerms(NamedTuple):
-    """Per-edge geometry of a polygon seen from a point `c`, each `(n,)`: the ccw
-    edge's direction `(tx, ty)`, the signed distance `h` of `c` from its line, the
-    ends' coordinates `τ` along it and distances `r` (with `1/r`, 0 at `r = 0`) from
-    `c`, and `i0` $= \\Delta\\operatorname{asinh}(\\tau/|h|) = \\Delta\\log(\\tau + r)$."""
-
-    tx: Array
-    ty: Array
-    h: Array
-    tau_a: Array
-    tau_b: Array
-    r_a: Array
-    r_b: Array
-    inv_a: Array
-    inv_b: Array
-    i0: Array
-
-
-def _edge_terms(polygon: Polygon, c: Array) -> _EdgeTerms:
-    """The `_EdgeTerms` of every edge of `polygon` from the point `c` (body frame).
-
-    `i0` is the log form, evaluated on the side of the edge's larger end (`asinh` is
-    odd), so that it is accurate, and finite on the edge's line (h = 0, where the
-    asinh form is 0/0); `_edge_log` floors it on the edge itself.
-    """
-    vertices = polygon.ccw_vertices
-    a = vertices - c
-    b = jnp.roll(vertices, -1, axis=0) - c
-    # The direction from the shifted ends, not the polygon's own: h and τ are then
-    # consistent with the rounded a and b, which far centres (|c| ~ 10 R) need, as
-    # H + c·G cancels there (with exact directions the jet's Hessian lost 60x).
-    chord = b - a
-    inv_len = lax.rsqrt(chord[:, 0] * chord[:, 0] + chord[:, 1] * chord[:, 1])
-    tx, ty = chord[:, 0] * inv_len, chord[:, 1] * inv_len
-    h = a[:, 0] * ty - a[:, 1] * tx
-    tau_a, tau_b = a[:, 0] * tx + a[:, 1] * ty, b[:, 0] * tx + b[:, 1] * ty
-    r_a, inv_a = _radius(a[:, 0] * a[:, 0] + a[:, 1] * a[:, 1])
-    r_b, inv_b = _radius(b[:, 0] * b[:, 0] + b[:, 1] * b[:, 1])
-    # Both sides are exact formulas, selected whole by one predicate: XLA may recompute
-    # the predicate in several fused kernels, rounded differently when τ_a + τ_b ≈ 0,
-    # and a sign chosen apart from its logs would then be wrong, not just inexact.
-    i0 = jnp.where(
-        tau_a + tau_b >= 0,
-        _edge_log(tau_b, r_b, h) - _edge_log(tau_a, r_a, h),
-        _edge_log(-tau_a, r_a, h) - _edge_log(-tau_b, r_b, h),
-    )
-    return _EdgeTerms(tx, ty, h, tau_a, tau_b, r_a, r_b, inv_a, inv_b, i0)
-
-
-def _g_and_h_terms(e: _EdgeTerms) -> list[Array]:
-    """Per-edge terms of `(G_x, G_y, H)` (`pushjax._friction._g_and_h`, with the asinh
-    differences in their log form `i0`), each `(n,)`."""
-    hhi = e.h * e.h * e.i0
-    hdr = e.h * (e.r_b - e.r_a)
-    return [
-        0.5 * (hhi * e.ty + hdr * e.tx),
-        0.5 * (-hhi * e.tx + hdr * e.ty),
-        (e.h * (e.tau_b * e.r_b - e.tau_a * e.r_a) + e.h * hhi) / 6.0,
-    ]
-
-
 def _g_and_h_jet(polygon: Polygon, c: Array):
     r"""Value, Jacobian and Hessian in $c$ of $(G_x, G_y, H)$, in closed form.
 
@@ -176,28 +115,52 @@ def _g_and_h_jet(polygon: Polygon, c: Array):
     + (I_0 - \Delta(\tau/r))\,ee^\top + h\Delta(1/r)\,(te^\top + et^\top)$, with
     $I_0 = \Delta\operatorname{asinh}(\tau/|h|) = \Delta\log(\tau + r)$ (evaluated on
     the side of the edge's larger end, so that it stays finite on the edge's line,
-    $h = 0$; `_edge_terms`). Exact where the centre is off the
+    $h = 0$). Exact where the centre is off the
     polygon's boundary; on it the second derivatives are infinite and come out large
     but finite (the floor `_TINY`). The terms of every edge, the
     values' too, are summed in one reduction.
 
     **Returns** `(value (3,), jacobian (3, 2), hessian (3, 2, 2))`.
     """
-    e = _edge_terms(polygon, c)
-    tx, ty, h, i0 = e.tx, e.ty, e.h, e.i0
+    vertices = polygon.ccw_vertices
+    a = vertices - c
+    b = jnp.roll(vertices, -1, axis=0) - c
+    # The direction from the shifted ends, not the polygon's own: h and τ are then
+    # consistent with the rounded a and b, which far centres (|c| ~ 10 R) need, as
+    # H + c·G cancels there (with exact directions the Hessian lost 60x).
+    chord = b - a
+    inv_len = lax.rsqrt(chord[:, 0] * chord[:, 0] + chord[:, 1] * chord[:, 1])
+    tx, ty = chord[:, 0] * inv_len, chord[:, 1] * inv_len
     ex, ey = ty, -tx  # outward normal of a ccw edge
-    d_r, d_tau_r = e.r_b - e.r_a, e.tau_b * e.inv_b - e.tau_a * e.inv_a
+    h = a[:, 0] * ty - a[:, 1] * tx
+    tau_a, tau_b = a[:, 0] * tx + a[:, 1] * ty, b[:, 0] * tx + b[:, 1] * ty
+    r_a, inv_a = _radius(a[:, 0] * a[:, 0] + a[:, 1] * a[:, 1])
+    r_b, inv_b = _radius(b[:, 0] * b[:, 0] + b[:, 1] * b[:, 1])
+    # I₀ on the side of the larger end (asinh is odd). Both sides are exact formulas,
+    # selected whole by one predicate: XLA may recompute the predicate in several fused
+    # kernels, rounded differently when τ_a + τ_b ≈ 0, and a sign chosen apart from its
+    # logs would then be wrong, not just inexact.
+    i0 = jnp.where(
+        tau_a + tau_b >= 0,
+        _edge_log(tau_b, r_b, h) - _edge_log(tau_a, r_a, h),
+        _edge_log(-tau_a, r_a, h) - _edge_log(-tau_b, r_b, h),
+    )
+    d_r, d_tau_r = r_b - r_a, tau_b * inv_b - tau_a * inv_a
+    # The values (`pushjax._friction._g_and_h`, with I₀ for its asinh differences):
+    # G = Σ (h² I₀ e + h Δr t)/2 and H = Σ (h Δ(τ r) + h³ I₀)/6.
+    hhi = h * h * i0
     # ∫ n dτ = Δr t + h I₀ e, and the projector ∫ (I - n nᵀ)/r dτ (symmetric).
     nx, ny = d_r * tx + h * i0 * ex, d_r * ty + h * i0 * ey
-    p_ee, p_te = i0 - d_tau_r, h * (e.inv_b - e.inv_a)
+    p_ee, p_te = i0 - d_tau_r, h * (inv_b - inv_a)
     p00 = d_tau_r * tx * tx + p_ee * ex * ex + 2.0 * p_te * tx * ex
     p01 = d_tau_r * tx * ty + p_ee * ex * ey + p_te * (tx * ey + ex * ty)
     p11 = d_tau_r * ty * ty + p_ee * ey * ey + 2.0 * p_te * ty * ey
     # Every per-edge term in one array, summed over the edges at once (one reduction).
-    # (G, H)'s own terms first (`pushjax._friction._g_and_h`).
     terms = jnp.stack(
         [
-            *_g_and_h_terms(e),
+            0.5 * (hhi * ex + h * d_r * tx),
+            0.5 * (hhi * ey + h * d_r * ty),
+            (h * (tau_b * r_b - tau_a * r_a) + h * hhi) / 6.0,
             -nx * ex,
             -nx * ey,
             -ny * ex,
