@@ -175,7 +175,7 @@ def table1_trials(config: TrialConfig, row: Table1Row, num_trials: int, key) -> 
     u_hat0 = jax.random.uniform(k_hat, (num_trials,), minval=lo, maxval=hi)
     keys = jax.random.key_data(jax.random.split(k_noise, num_trials))
     push = Push(TABLE1_VELOCITY, [[TABLE1_ACCELERATION_TIME, 0.0, row.a_F]])
-    pushes = jax.tree.map(lambda a: jnp.broadcast_to(a, (num_trials, *a.shape)), push)
+    pushes = jax.tree.map(lambda a: np.broadcast_to(a, (num_trials, *a.shape)), push)
     return make_trials(config, pushes, u0, u_hat0, row.lam, keys)
 
 
@@ -255,7 +255,9 @@ def table1(
                     table1_trials(config, rows[i], num_trials, jax.random.fold_in(root, i))
                     for i in idx
                 ]
-                batch = jax.tree.map(lambda *a: jnp.concatenate(a), *parts)
+                # On the host: `run_trials` splits the batch there (a jnp.concatenate
+                # would compile once per leaf).
+                batch = jax.tree.map(lambda *a: np.concatenate(a), *parts)
                 label = f"{contact} {estimator}" + (f" {inverse}" if estimator == "gho" else "")
                 jobs.append((idx, estimator, inverse, config, batch, label))
 

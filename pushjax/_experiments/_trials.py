@@ -14,6 +14,7 @@ import math
 from typing import NamedTuple
 
 import equinox as eqx
+import jax
 import jax.numpy as jnp
 
 from .._errors import InputError
@@ -324,19 +325,29 @@ def make_trials(
     `u_hat0` (cm), `lam` (1/s) are `(B,)`; `keys` `(B, 2)` uint32 key data;
     `config` gives the system and the state dimension;
     `normal_angle` in rad. Returns a batched `Trial`.
+
+    Compiled as one function (per config and shapes), not op by op: that was a dozen
+    small compiles in every first Table 1 run.
     """
+    pushes = jax.tree.map(jnp.asarray, pushes)
+    u0, u_hat0 = jnp.asarray(u0, dtype=float), jnp.asarray(u_hat0, dtype=float)
+    lam, keys = jnp.asarray(lam, dtype=float), jnp.asarray(keys, jnp.uint32)
+    return _make_trials(config, pushes, u0, u_hat0, lam, keys, normal_angle)
+
+
+@eqx.filter_jit
+def _make_trials(config, pushes, u0, u_hat0, lam, keys, normal_angle) -> Trial:
     r = config.system.finger_radius
-    u0 = jnp.asarray(u0, dtype=float)
     s0 = jnp.full_like(u0, r * normal_angle)
     tangent = contact_frame(config.system, r * normal_angle)[2]
     v_T0 = pushes.velocity @ tangent
     zeros = jnp.zeros_like(u0)
     cols = [s0, u0, zeros, v_T0] if config.order == 4 else [s0, u0, zeros]
-    hat = [s0, jnp.asarray(u_hat0, float), zeros, v_T0][: config.order]
+    hat = [s0, u_hat0, zeros, v_T0][: config.order]
     return Trial(
         push=pushes,
         state0=jnp.stack(cols, axis=-1),
         estimate0=jnp.stack(hat, axis=-1),
-        lam=jnp.broadcast_to(jnp.asarray(lam, float), u0.shape),
-        key=jnp.asarray(keys, jnp.uint32),
+        lam=jnp.broadcast_to(lam, u0.shape),
+        key=keys,
     )
