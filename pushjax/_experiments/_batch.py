@@ -16,6 +16,7 @@ returns the whole batch.
 from __future__ import annotations
 
 import itertools
+import threading
 from collections.abc import Callable
 
 import equinox as eqx
@@ -41,6 +42,13 @@ CPU_BLOCK = 64
 #: The same for trials on sampled readings (the MLE, EKF and Newton estimators, up to
 #: seconds each), so that a long batch reports progress every few trials.
 CPU_BLOCK_SAMPLED = 8
+
+
+#: Held while a batch's step is traced and lowered (`run_trials`). Tracing is Python
+#: and holds the GIL, while XLA's compile releases it; batches run from several
+#: threads (`pushjax.table1` runs two) trace one after another, so the first one's
+#: compile overlaps the next one's tracing instead of both compiles starting late.
+_TRACING = threading.Lock()
 
 
 def _mesh() -> Mesh:
@@ -164,6 +172,11 @@ def run_trials(
     parts = []
     for j in range(steps):
         step = jax.tree.map(lambda a, j=j: _to_devices(a[j], sharding), host)
+        if j == 0:
+            # Trace and lower (cached: the call below reuses both) under the lock;
+            # the call then compiles (or loads from the persistent cache) and runs.
+            with _TRACING:
+                _run_step.lower(estimator_trial, config, step, mesh, vectorize)
         # Waiting for each step before the next (_to_host) costs the devices only the
         # host's copy of one step's results, and reports progress as the steps finish.
         results = _run_step(estimator_trial, config, step, mesh, vectorize)

@@ -139,7 +139,8 @@ def plant_outcome(config: TrialConfig, push: Push, x0, t_end, x_end, fired, ok) 
         jnp.where(on_edge, PlantOutcome.LEFT_EDGE, PlantOutcome.SEPARATED),
         jnp.where(ok & (t_end >= config.duration), PlantOutcome.COMPLETED, PlantOutcome.FAILED),
     )
-    _, force0 = plant_field(config, push, 0.0, x0)
+    # t as an array like t_end: with a Python 0.0, plant_field (jitted) traced again.
+    _, force0 = plant_field(config, push, jnp.zeros_like(t_end), x0)
     invalid0 = jnp.max(violation(config, x0, force0)) >= 0
     return jnp.where(invalid0, PlantOutcome.INVALID_INITIAL, outcome).astype(jnp.int32)
 
