@@ -90,10 +90,13 @@ def event(config: TrialConfig, push: Push, n: int, stop=None, escape=False) -> d
     return diffrax.Event(cond_fn)
 
 
-def solve(config: TrialConfig, rhs, y0, ts, event, jumps, max_steps=None) -> diffrax.Solution:
+def solve(
+    config: TrialConfig, rhs, y0, ts, event, jumps, max_steps=None, adjoint=None
+) -> diffrax.Solution:
     """The trial's solve on `[0, duration]`: Tsit5, PID steps landing on `jumps`,
     saved at `ts` and at the end (the event time if `event` fired); `max_steps`
-    defaults to the config's. `rhs(t, y, args)` is the vector field."""
+    defaults to the config's. `rhs(t, y, args)` is the vector field; `adjoint` is
+    diffrax's (`solve_fixed_mode`)."""
     return solve_fixed_mode(
         diffrax.ODETerm(rhs),
         y0,
@@ -107,6 +110,7 @@ def solve(config: TrialConfig, rhs, y0, ts, event, jumps, max_steps=None) -> dif
         rtol=config.rtol,
         atol=config.atol,
         max_steps=config.max_steps if max_steps is None else max_steps,
+        adjoint=adjoint,
     )
 
 

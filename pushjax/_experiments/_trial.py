@@ -21,6 +21,7 @@ The trial's outcome follows the convergence rule of `pushjax.trial_result`.
 
 from __future__ import annotations
 
+import diffrax
 import equinox as eqx
 import jax
 import jax.numpy as jnp
@@ -58,6 +59,9 @@ def estimator_trial(config: TrialConfig, trial: Trial) -> TrialResult:
     """Run one trial of `config.estimator` (pure and single-sample; see the module docs).
 
     Vmap it over a batch of trials, or use `pushjax.run_trials`, which also shards.
+    A joint trial (exact readings, a continuous-time observer) differentiates in
+    forward mode only (`jax.jvp`, `jax.jacfwd`): its solve uses
+    `diffrax.ForwardMode()`.
     """
     estimator = config.estimator.for_trial(trial.push, trial.lam)
     if runs_jointly(config):
@@ -137,7 +141,18 @@ def _joint_trial(config: TrialConfig, obs: AbstractContinuousObserver, trial: Tr
     ts = jnp.linspace(0.0, config.duration, config.num_saves)
     y0 = jnp.concatenate([trial.state0, trial.estimate0, jnp.zeros(m + 1)])
     # Steps land on the finger's acceleration jumps (the field is discontinuous there).
-    sol = solve(config, rhs, y0, ts, event(config, push, n, stop, escape=True), jump_times(push))
+    # ForwardMode: the same compiled loop as diffrax's default adjoint, which traces
+    # its body more times to prepare for reverse mode (about 13% of the trial's
+    # tracing); the trial is differentiable forward (jax.jvp, jax.jacfwd) only.
+    sol = solve(
+        config,
+        rhs,
+        y0,
+        ts,
+        event(config, push, n, stop, escape=True),
+        jump_times(push),
+        adjoint=diffrax.ForwardMode(),
+    )
     t_end, y_end, samples, valid, fired, ok = finish(config, sol, ts, n, 2 * n + m + 1)
     which = jnp.argmax(conditions(config, push, n, t_end, y_end, stop, escape=True))
     singular = fired & (which == STOP) if stop is not None else jnp.asarray(False)
