@@ -4,8 +4,9 @@
 
 Measures, in one run:
 
-- compile time of the Table 1 run (both contact types);
-- wall time of the 180 Table 1 trials after compilation;
+- compile time of the Table 1 run as `pushjax table1` makes it (`pushjax.table1`,
+  both contact types at once): its first call less its second, in one process;
+- wall time of the 180 Table 1 trials after compilation (the second call);
 - trials per second at each of `--sizes` (the paper's six rows, mixed);
 - the same GHO trial in NumPy/SciPy (`benchmarks/_gho_reference.py`: SymPy-derived
   observer map, NumPy friction jets, `solve_ivp` RK45 at the same tolerances) on
@@ -75,6 +76,13 @@ def _table1_batches(num_per_row, seed, **options):
         ]
         out[contact] = (config, jax.tree.map(lambda *a: jnp.concatenate(a), *parts), idx)
     return out
+
+
+def _timed(fn):
+    """`(wall s, CPU s)` of one call of `fn()`."""
+    start, start_cpu = time.perf_counter(), time.process_time()
+    fn()
+    return time.perf_counter() - start, time.process_time() - start_cpu
 
 
 def _run(batches, block=None):
@@ -251,10 +259,14 @@ def main(argv=None):
         f"load average {report['load_average_start']}, XLA_FLAGS {report['xla_flags']!r}"
     )
 
-    # 1. Table 1: compile, then the 180 trials again after compilation.
+    # 1. Table 1 as `pushjax table1` runs it (`pushjax.table1`: both contact types at
+    # once, from two threads): the first call builds the trials, traces and compiles;
+    # the second runs the compiled programs. Then the same batches through
+    # `run_trials` (compiled by then) for the counts and steps.
+    first, _ = _timed(pushjax.table1)
+    second, second_cpu = _timed(pushjax.table1)
     batches = _table1_batches(30, 0)
-    results, first, _ = _run(batches)
-    results, second, second_cpu = _run(batches)
+    results, _, _ = _run(batches)
     report["table1"] = {
         "trials": 180,
         "first_call_s": first,
