@@ -212,9 +212,10 @@ def table1(
       edge (`MLEEstimator(edges="auto")`), and the rows add `edge_accuracy`, the
       fraction of trials whose final edge is the true one. Only `"mle"` can.
     - `concurrent`: how many batches run at once, each from its own thread (default:
-      2 in a single process, where it overlaps one batch's tracing and compiling,
-      which XLA does on one core, with another's; always 1 with several processes,
-      which must meet in their collectives in the same order).
+      2 in a single process, where one batch's compile, which releases Python's lock,
+      overlaps the next one's tracing (`run_trials` traces one batch at a time) and
+      the other's compile; always 1 with several processes, which must meet in their
+      collectives in the same order).
     - `options`: `TrialConfig`'s keyword arguments (e.g. `rtol`, `sensor`).
 
     Trials of the same contact type (and estimator and inverse) run as one batch
