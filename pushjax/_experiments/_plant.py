@@ -31,14 +31,19 @@ __all__ = ["plant_record"]
 EDGE_LO, EDGE_HI, SEPARATION, ESCAPE, STOP = range(5)
 
 
-@eqx.filter_jit
 def plant_field(config: TrialConfig, push: Push, t, x):
     """`(dx/dt, contact force)` of the plant at time `t` (the estimator's contact model).
 
     Jitted on its own, as `_joint_field` is: a trial evaluates it in several traced
     places (its field, each event check diffrax traces, the outcome), and one trace
-    serves them all.
+    serves them all. `t` is cast to a float64 array first, so that a Python number
+    (the outcome's `t = 0`) does not make another trace.
     """
+    return _plant_field(config, push, jnp.asarray(t, dtype=float), x)
+
+
+@eqx.filter_jit
+def _plant_field(config: TrialConfig, push: Push, t, x):
     _, v_F, a_F = finger_motion(push, t)
     if config.contact == "frictionless":
         return frictionless_vector_field(config.system, x, v_F, a_F)
@@ -143,8 +148,7 @@ def plant_outcome(config: TrialConfig, push: Push, x0, t_end, x_end, fired, ok) 
         jnp.where(on_edge, PlantOutcome.LEFT_EDGE, PlantOutcome.SEPARATED),
         jnp.where(ok & (t_end >= config.duration), PlantOutcome.COMPLETED, PlantOutcome.FAILED),
     )
-    # t as an array like t_end: with a Python 0.0, plant_field (jitted) traced again.
-    _, force0 = plant_field(config, push, jnp.zeros_like(t_end), x0)
+    _, force0 = plant_field(config, push, 0.0, x0)
     invalid0 = jnp.max(violation(config, x0, force0)) >= 0
     return jnp.where(invalid0, PlantOutcome.INVALID_INITIAL, outcome).astype(jnp.int32)
 
