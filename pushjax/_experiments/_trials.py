@@ -14,7 +14,6 @@ import math
 from typing import NamedTuple
 
 import equinox as eqx
-import jax
 import jax.numpy as jnp
 
 from .._errors import InputError
@@ -329,7 +328,7 @@ def make_trials(
     Compiled as one function (per config and shapes), not op by op: that was a dozen
     small compiles in every first Table 1 run.
     """
-    pushes = jax.tree.map(jnp.asarray, pushes)
+    # (The Push's leaves are arrays already, which the jitted function takes as they are.)
     u0, u_hat0 = jnp.asarray(u0, dtype=float), jnp.asarray(u_hat0, dtype=float)
     lam, keys = jnp.asarray(lam, dtype=float), jnp.asarray(keys, jnp.uint32)
     return _make_trials(config, pushes, u0, u_hat0, lam, keys, normal_angle)
