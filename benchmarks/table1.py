@@ -74,23 +74,23 @@ def _table1_batches(num_per_row, seed, **options):
             )
             for i in idx
         ]
-        out[contact] = (config, jax.tree.map(lambda *a: jnp.concatenate(a), *parts), idx)
+        out[contact] = (config, jax.tree.map(lambda *a: np.concatenate(a), *parts), idx)
     return out
 
 
 def _timed(fn):
-    """`(wall s, CPU s)` of one call of `fn()`."""
+    """`(fn(), wall s, CPU s)`. On a shared machine (steal time) the process's CPU
+    seconds move less than the wall time does."""
     start, start_cpu = time.perf_counter(), time.process_time()
-    fn()
-    return time.perf_counter() - start, time.process_time() - start_cpu
+    out = fn()
+    return out, time.perf_counter() - start, time.process_time() - start_cpu
 
 
 def _run(batches, block=None):
-    """Run every batch; `(results, wall s, CPU s)`. On a shared machine (steal time)
-    the process's CPU seconds move less than the wall time does."""
-    start, start_cpu = time.perf_counter(), time.process_time()
-    results = {c: pushjax.run_trials(cfg, tr, block=block) for c, (cfg, tr, _) in batches.items()}
-    return results, time.perf_counter() - start, time.process_time() - start_cpu
+    """Run every batch; `(results, wall s, CPU s)` (`_timed`)."""
+    return _timed(
+        lambda: {c: pushjax.run_trials(cfg, tr, block=block) for c, (cfg, tr, _) in batches.items()}
+    )
 
 
 def _counts(batches, results, num_per_row):
@@ -263,8 +263,8 @@ def main(argv=None):
     # once, from two threads): the first call builds the trials, traces and compiles;
     # the second runs the compiled programs. Then the same batches through
     # `run_trials` (compiled by then) for the counts and steps.
-    first, _ = _timed(pushjax.table1)
-    second, second_cpu = _timed(pushjax.table1)
+    _, first, _ = _timed(pushjax.table1)
+    _, second, second_cpu = _timed(pushjax.table1)
     batches = _table1_batches(30, 0)
     results, _, _ = _run(batches)
     report["table1"] = {
