@@ -171,21 +171,32 @@ def test_known_edge_outputs_and_scores(mit, known_edge):
 
 
 def test_auto_edge_finds_the_edge(tmp_path):
-    """The edge bank on a trapezoid whose edges differ picks the pushed edge (0)."""
-    from pushjax._experiments._recorded_push import estimate_recording, mitpush_recording
+    """`--edge auto` on a trapezoid whose edges differ picks the pushed edge (0).
 
-    mitpush, _ = _synthetic(vertices=TRAPEZOID, u0=-3.0)
+    The bank fits each edge with the known-edge fit's program (`known_edge`, the same
+    window length and settings): in this module it compiles nothing new."""
+    mitpush, truth = _synthetic(vertices=TRAPEZOID, u0=-3.0)
     path = tmp_path / "trapezoid.json"
     pushjax.write_mitpush(path, mitpush)
+    scenario = tmp_path / "trapezoid.toml"
+    scenario.write_text(SCENARIO.replace(str(SQUARE), str(TRAPEZOID)))
+    out = tmp_path / "out"
+    printed = io.StringIO()
+    with contextlib.redirect_stdout(printed):
+        code = main(["estimate", str(scenario), str(path), "--edge", "auto",
+                     "--fit", "u0,mu,bias", "--json", "--out", str(out)])  # fmt: skip
+    assert code == 0
+    result = json.loads((out / path.stem / "estimate.json").read_text())
+    probs = {int(e): p for e, p in result["edge_probabilities"].items()}
     system = _system(mu=0.4, vertices=TRAPEZOID)
-    rec = mitpush_recording(pushjax.read_mitpush(path), system)
-    est = estimate_recording(system, rec, edge="auto", fit=("mu", "bias"), starts=8)
-    probs = est.edge_probabilities
     assert set(probs) == set(pushjax.pushable_edges(system)) == {0, 1, 2, 3}
     assert abs(sum(probs.values()) - 1.0) < 1e-9
-    assert est.edge == 0 and probs[0] == max(probs.values()) and probs[0] > 0.5, probs
-    score = pushjax.score_estimate(est, rec, system)
-    assert score["edge_correct"] and score["final_position_error_cm"] < 0.5
+    assert result["edge"] == 0 and probs[0] == max(probs.values()) and probs[0] > 0.5, probs
+    # The final pose against the simulation, not the estimate's own score.
+    fp = result["final_pose"]
+    true_end = _true_centroid(truth, [result["final_time"]])[0]
+    assert math.hypot(fp["x"] - true_end[0], fp["y"] - true_end[1]) < 0.5
+    assert result["score"]["edge_correct"]
 
 
 def test_pushjax_csv_recording(tmp_path):

@@ -141,6 +141,7 @@ __all__ = [
     "MLEEstimator",
     "MLEFit",
     "MLEStatus",
+    "edge_bank",
     "mle_edge_bank",
     "mle_estimate",
     "mle_fit",
@@ -1501,7 +1502,14 @@ def mle_edge_bank(est: MLEEstimator, data: MLEData, edges=None) -> EdgeBank:
     def fit_edge(e):
         return mle_fit(eqx.tree_at(lambda x: x.system.edge, est, e), data, start)
 
-    fits = jax.vmap(fit_edge)(index)
+    return edge_bank(index, jax.vmap(fit_edge)(index))
+
+
+def edge_bank(edges, fits: MLEFit) -> EdgeBank:
+    """The `EdgeBank` of per-edge fits already made: `edges` `(E,)` the edge indices and
+    `fits` their `MLEFit`s stacked on a leading `(E,)` axis, weighed by their Laplace
+    evidence as `mle_edge_bank` does (softmax; uniform if none is finite)."""
+    index = jnp.asarray(edges)
     probabilities = _posterior(fits.log_evidence)
     return EdgeBank(
         edges=index,

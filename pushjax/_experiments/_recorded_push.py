@@ -28,8 +28,9 @@ object (`PushRecording`; pushjax's CSV or an MIT Push file, converted by the CLI
    (`measurement="force"`), Coulomb contact when the scenario's μ_c is finite and
    nonzero (sliding and sticking with their switches), a robust loss (default Huber),
    the unknowns $s_0$, $u_0$ and `fit` (e.g. μ, μ_c, the pressure share, the bias),
-   on the known edge (`mle_fit`) or every pushable edge (`mle_edge_bank`, with their
-   posterior probabilities). The force noise is then re-estimated from the residuals
+   on the known edge (`mle_fit`) or every pushable edge (the bank of `mle_edge_bank`,
+   with their posterior probabilities, made of one `mle_fit` per edge in turn: the
+   known-edge fit's compiled program serves every edge). The force noise is then re-estimated from the residuals
    (1.4826 × their median absolute deviation) and the fit repeated once with it, so
    that the standard errors use the noise of the data.
 5. **The answer.** The world pose (centroid and rotation of the scenario's vertices),
@@ -59,7 +60,7 @@ from .._estimators._mle import (
     MLEData,
     MLEEstimator,
     MLEStatus,
-    mle_edge_bank,
+    edge_bank,
     mle_fit,
     predicted_readings,
 )
@@ -555,14 +556,15 @@ def _fit_fn(est, data):
 
 
 def _bank_fn(est, data):
+    """`mle_edge_bank` of every pushable edge, made of `_fit_fn`'s fits one edge after
+    another: one compiled program serves the bank, each of its edges and the known-edge
+    fit (a vmapped bank is a second program as large, and on CPU its lanes wait for the
+    slowest edge). The edge is an array leaf, so every edge reuses the program."""
     from .._estimators._mle import pushable_edges
 
-    return _bank_jit(est, data, pushable_edges(est.system))
-
-
-@eqx.filter_jit
-def _bank_jit(est, data, edges):
-    return mle_edge_bank(est, data, edges)
+    edges = pushable_edges(est.system)
+    fits = [_fit_fn(eqx.tree_at(lambda x: x.system.edge, est, jnp.asarray(e)), data) for e in edges]
+    return edge_bank(edges, jax.tree.map(lambda *a: jnp.stack(a), *fits))
 
 
 @eqx.filter_jit
