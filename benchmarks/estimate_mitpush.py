@@ -35,7 +35,8 @@ import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
 import pushjax  # noqa: E402
-from pushjax._estimators._mle import _model, _rest_state  # noqa: E402
+from pushjax._estimators._mle._model import _model  # noqa: E402
+from pushjax._estimators._mle._parameters import _rest_state  # noqa: E402
 from pushjax._experiments._recorded_push import (  # noqa: E402
     estimate_recording,
     mitpush_recording,

@@ -19,7 +19,9 @@ import pytest
 
 import pushjax
 from pushjax._cli import main
-from pushjax._estimators._mle import MLEEstimator, _rest_state, _robust
+from pushjax._estimators._mle import MLEEstimator
+from pushjax._estimators._mle._model import _robust
+from pushjax._estimators._mle._parameters import _rest_state
 
 R = 0.475  # the MIT probe's radius, cm
 SQUARE = [[-4.5, -4.5], [4.5, -4.5], [4.5, 4.5], [-4.5, 4.5]]  # rect1: 9 cm, 837.4 g

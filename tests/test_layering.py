@@ -4,7 +4,8 @@ The layers, bottom to top (STYLE.md, "Layers import downward only"): the base mo
 (`_types`, `_errors`, `_version`), then model, simulation, observability, estimators,
 sensing, calibration, experiments, plotting, cli. The test reads every module's
 imports with `ast` (function-local imports included, since they run too) and fails
-on an import of a higher layer, on a cycle between modules, and on a module that
+on an import of a higher layer, on a cycle between modules (of the imports that run:
+not those for type annotations only), and on a module that
 belongs to no layer. The top-level `pushjax/__init__.py` (the flat public API) and
 `__main__.py` may import anything.
 """
@@ -41,12 +42,29 @@ def _module_name(path: Path) -> str:
     return ".".join(parts)
 
 
-def _imports(path: Path) -> set[str]:
-    """The pushjax modules that `path` imports (resolved to module names)."""
+def _type_only(tree: ast.AST) -> set[int]:
+    """The ids of the import nodes under `if TYPE_CHECKING:`, which never run."""
+    ids = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.If) and ast.unparse(node.test) in (
+            "TYPE_CHECKING",
+            "typing.TYPE_CHECKING",
+        ):
+            ids.update(id(n) for stmt in node.body for n in ast.walk(stmt))
+    return ids
+
+
+def _imports(path: Path, runtime: bool = False) -> set[str]:
+    """The pushjax modules that `path` imports (resolved to module names); with
+    `runtime`, leaving out the imports for type annotations only (`TYPE_CHECKING`)."""
     name = _module_name(path)
     package = name if path.name == "__init__.py" else name.rpartition(".")[0]
     found = set()
-    for node in ast.walk(ast.parse(path.read_text(), str(path))):
+    tree = ast.parse(path.read_text(), str(path))
+    skip = _type_only(tree) if runtime else set()
+    for node in ast.walk(tree):
+        if id(node) in skip:
+            continue
         if isinstance(node, ast.ImportFrom):
             base = (
                 importlib.util.resolve_name("." * node.level + (node.module or ""), package)
@@ -81,8 +99,8 @@ def _layer(module: str) -> int | None:
     raise AssertionError(f"{module} belongs to no layer: add it to a subpackage")
 
 
-def _graph() -> dict[str, set[str]]:
-    return {_module_name(p): _imports(p) for p in sorted(PACKAGE.rglob("*.py"))}
+def _graph(runtime: bool = False) -> dict[str, set[str]]:
+    return {_module_name(p): _imports(p, runtime) for p in sorted(PACKAGE.rglob("*.py"))}
 
 
 def test_every_module_belongs_to_a_layer():
@@ -109,7 +127,10 @@ def test_imports_go_downward_only():
 
 
 def test_no_import_cycles():
-    graph = _graph()
+    # An import for type annotations only (`if TYPE_CHECKING:`) never runs, so it
+    # makes no cycle: the MLE's parts name `MLEEstimator` in their annotations, and
+    # its module imports them.
+    graph = _graph(runtime=True)
     # Package __init__ files re-export their modules; an edge into a package means its
     # __init__ (and so every module it re-exports).
     state: dict[str, int] = {}
@@ -145,3 +166,12 @@ def test_no_import_cycles():
 )
 def test_the_layer_order_flags_upward_imports(source, target, expected):
     assert (_layer(target) > _layer(source)) is expected
+
+
+def test_type_only_imports_are_left_out_of_the_runtime_graph(tmp_path):
+    """The checker itself: an import under `if TYPE_CHECKING:` is in the full graph
+    (the layer rule) but not in the runtime one (the cycle rule)."""
+    module = PACKAGE / "_estimators" / "_mle" / "_fit.py"
+    assert "pushjax._estimators._mle._estimator" in _imports(module)
+    assert "pushjax._estimators._mle._estimator" not in _imports(module, runtime=True)
+    assert "pushjax._estimators._mle._model" in _imports(module, runtime=True)

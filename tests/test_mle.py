@@ -20,7 +20,9 @@ import pytest
 
 import pushjax
 from pushjax._estimators._least_squares import projected_levenberg_marquardt
-from pushjax._estimators._mle import _covariance, _residual, initial_theta
+from pushjax._estimators._mle._fit import _covariance
+from pushjax._estimators._mle._model import _residual
+from pushjax._estimators._mle._parameters import initial_theta
 from tests.mle_cases import PUSH, RATE
 from tests.mle_cases import readings as _readings
 

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import pushjax
-from pushjax._estimators._mle import _covariance
+from pushjax._estimators._mle._fit import _covariance
 
 SQUARE = [[-4.5, -4.5], [4.5, -4.5], [4.5, 4.5], [-4.5, 4.5]]
 
@@ -72,7 +72,8 @@ def test_parameter_names_and_nominal_values():
     )
     # Canonical order, whatever the spelling.
     assert est.parameter_names() == ("s0", "u0", "support_mu", "contact_mu", "support_pressure")
-    from pushjax._estimators._mle import _project, initial_theta
+    from pushjax._estimators._mle._model import _project
+    from pushjax._estimators._mle._parameters import initial_theta
 
     theta = initial_theta(est, jnp.array([0.7, 1.0, 0.0, 0.0]))
     np.testing.assert_allclose(np.asarray(theta), [0.7, 1.0, 0.3, 0.2, 0.25])

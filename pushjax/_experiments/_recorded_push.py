@@ -30,9 +30,9 @@ object (`PushRecording`; pushjax's CSV or an MIT Push file, converted by the CLI
    the unknowns $s_0$, $u_0$ and `fit` (e.g. μ, μ_c, the pressure share, the bias),
    on the known edge (`mle_fit`) or every pushable edge (the bank of `mle_edge_bank`,
    with their posterior probabilities, made of one `mle_fit` per edge in turn: the
-   known-edge fit's compiled program serves every edge). The force noise is then re-estimated from the residuals
-   (1.4826 × their median absolute deviation) and the fit repeated once with it, so
-   that the standard errors use the noise of the data.
+   known-edge fit's compiled program serves every edge). The force noise is then
+   re-estimated from the residuals (1.4826 × their median absolute deviation) and the
+   fit repeated once with it, so that the standard errors use the noise of the data.
 5. **The answer.** The world pose (centroid and rotation of the scenario's vertices),
    the contact state and the centroid velocity along the window, with standard
    errors (delta method on the Laplace covariance).
@@ -654,13 +654,14 @@ def _estimate(est, data, bank_result, best, recording, push, i_s, i_e, noise) ->
 
 
 def _system_at(est: MLEEstimator, theta) -> PushSystem:
-    from .._estimators._mle import _system, _unpack
+    from .._estimators._mle._parameters import _system, _unpack
 
     return _system(est, _unpack(est, jnp.asarray(theta)))
 
 
 def _fitted_sensor(est: MLEEstimator, theta) -> ForceSensor:
-    from .._estimators._mle import _unpack, fitted_sensor
+    from .._estimators._mle import fitted_sensor
+    from .._estimators._mle._parameters import _unpack
 
     return fitted_sensor(est, _unpack(est, jnp.asarray(theta)))
 

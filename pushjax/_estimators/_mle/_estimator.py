@@ -1,0 +1,278 @@
+r"""The maximum-likelihood estimator's settings, checked once at construction
+(`MLEEstimator`). The method is in the package docs (`pushjax._estimators._mle`)."""
+
+from __future__ import annotations
+
+from typing import ClassVar
+
+import equinox as eqx
+import jax.numpy as jnp
+import numpy as np
+
+from ..._errors import InputError
+from ..._model._push import Push
+from ..._model._system import PushSystem, known_contact
+from ..._sensing._force_sensor import ForceSensor
+from ..._types import Array
+from .._base import AbstractEstimator, EstimatorRun, positive_number
+from ._online import mle_estimate
+from ._parameters import (
+    INITIALS,
+    LOSSES,
+    MEASUREMENTS,
+    ONLINE,
+    PARAMETERS,
+    MLEData,
+    MLEStatus,
+    _checked_edges,
+    _count,
+)
+
+__all__ = ["MLEEstimator"]
+
+
+class MLEEstimator(AbstractEstimator):
+    r"""The maximum-likelihood estimator of the push (an immutable pytree; package docs).
+
+    **Arguments**
+
+    - `system`, `push`: the plant model and the known finger motion.
+    - `noise`: the angle sensor's standard deviation σ, degrees (default 0.5, the
+      paper's); the readings' σ in cm is $r\sigma$.
+    - `contact`: `"frictionless"`, `"rolling"` or `"coulomb"` (default: from
+      `system.contact_mu`: 0 frictionless, inf rolling, otherwise Coulomb). Coulomb
+      contact runs `pushjax.simulate` (sliding, sticking and their switches) and
+      supports the all-samples fits (`mle_fit`, `mle_edge_bank`) and the linearised
+      on-line updates (`online="linearised"`), not the refit ones; its data must be
+      sampled uniformly from t = 0.
+    - `initial`: `"rest"` (default; unknowns $s_0, u_0$) or `"full"` (the whole $x_0$).
+    - `fit`: extra unknowns, a tuple of names from `PARAMETERS` (default none).
+    - `measurement`: `"angle"` (default: the contact readings $\tilde s$), `"force"`
+      (raw force-sensor readings) or `"both"`.
+    - `force_sensor`: the `pushjax.ForceSensor` (its known offset, rotation and gain,
+      or the starting guess of those in `fit`); `force_noise`: σ_f of each raw
+      reading, dyn (default 1000 dyn = 0.01 N).
+    - `sample_rate`: the sensor rate, Hz (default 2000).
+    - `update_interval`: time between on-line updates, s (default 0.01).
+    - `iterations`: Levenberg–Marquardt steps per warm update (default 1: the data
+      grow by a few per cent per update); `restart_iterations`: steps per refined
+      start of an on-line restart (default 6); `final_iterations`: the same for the
+      all-samples fit (`mle_fit`, and the last on-line update; default 20: where the
+      data say little, e.g. û₀ < 0 on Table 1's edge, the cost is a long flat valley
+      that 6 steps do not descend);
+      `starts`: grid points of $u_0$ evenly spaced on the edge, whose costs a restart
+      compares before refining the lowest local minima (default 12).
+    - `online`: how `mle_estimate` updates (package docs, "Online use"): `"refit"`
+      (default: each update fits the samples so far by Levenberg–Marquardt steps from
+      t = 0) or `"linearised"` (each update is one Gauss–Newton step from a
+      linearisation re-computed at updates 0, 1, 3, 7, …: one model solve per
+      re-linearisation, about 20x less compute on Table 1's 1.5 s pushes).
+    - `damping`: λ of a restart's first step (default 1).
+    - `omega_bound`: $|\omega_0|$ bound for `initial="full"`, rad/s (default 20).
+    - `edges`: None (default: the contact edge is `system.edge`, known), `"auto"`
+      (every pushable edge, `pushable_edges`) or a tuple of edge indices: the on-line
+      estimate then runs once per edge (vmapped) and reports, at each sample, the edge
+      of highest posterior at the latest update (`mle_edge_bank`), with its estimate.
+    - `offset_prior`: None (default) or `(mean (2,), std (2,))`, dyn: independent
+      readings of the force sensor's offsets alone, e.g. the mean and its standard
+      error of the readings while the finger is still and the contact force is zero.
+      They enter the likelihood as two Gaussian residuals $(b - m)/\sigma_m$ (with
+      `fit` containing `"force_offset"`); without them, an offset along the push is
+      confounded with the support friction that sets the force's size.
+    - `s0_prior`: None (default: $s_0$ is fitted from the readings alone) or
+      `(mean, std)`, cm: an independent measurement of the initial contact $s_0$
+      (e.g. from a camera, or the contact taken as measured: a tiny `std` pins $s_0$
+      to `mean`). It enters the likelihood as one Gaussian residual
+      $(s_0 - m)/\sigma_m$. Taking $s_0$ as the first angle reading would discard
+      information: the fit's $s_0$ is far more precise than one reading ($r\sigma$).
+    - `loss`: `"gaussian"` (default), `"huber"` or `"cauchy"` (package docs, "Robust
+      losses"); `loss_scale`: its k, in units of σ (default 1.345 for Huber, 2.3849
+      for Cauchy).
+    - `rtol`, `atol`, `max_steps`: the diffrax settings of the model solves (default
+      1e-7: the model's error, ~1e-7 cm, is 10⁻⁴ of the readings' σ = 8.7e-3 cm at
+      0.5° on a 1 cm finger; 1e-8 costs 1.6 times the steps).
+    """
+
+    name: ClassVar[str] = "mle"
+
+    system: PushSystem
+    push: Push
+    noise: Array
+    force_sensor: ForceSensor
+    force_noise: Array
+    damping: Array
+    omega_bound: Array
+    contact: str = eqx.field(static=True)
+    initial: str = eqx.field(static=True)
+    fit: tuple = eqx.field(static=True)
+    measurement: str = eqx.field(static=True)
+    sample_rate: float = eqx.field(static=True)
+    update_interval: int = eqx.field(static=True)
+    iterations: int = eqx.field(static=True)
+    restart_iterations: int = eqx.field(static=True)
+    final_iterations: int = eqx.field(static=True)
+    starts: int = eqx.field(static=True)
+    rtol: float = eqx.field(static=True)
+    atol: float = eqx.field(static=True)
+    max_steps: int = eqx.field(static=True)
+    offset_prior: Array | None
+    s0_prior: Array | None
+    edges: tuple | None = eqx.field(static=True)
+    loss: str = eqx.field(static=True)
+    loss_scale: float | None = eqx.field(static=True)
+    online: str = eqx.field(static=True)
+
+    def __init__(
+        self,
+        system: PushSystem,
+        push: Push,
+        *,
+        noise: float = 0.5,
+        edges=None,
+        contact: str | None = None,
+        initial: str = "rest",
+        fit=(),
+        measurement: str = "angle",
+        force_sensor: ForceSensor | None = None,
+        force_noise: float = 1000.0,
+        sample_rate: float = 2000.0,
+        update_interval: float = 0.01,
+        iterations: int = 1,
+        restart_iterations: int = 6,
+        final_iterations: int = 20,
+        starts: int = 12,
+        damping: float = 1.0,
+        omega_bound: float = 20.0,
+        rtol: float = 1e-7,
+        atol: float = 1e-7,
+        max_steps: int = 4096,
+        loss: str = "gaussian",
+        loss_scale: float | None = None,
+        offset_prior=None,
+        s0_prior=None,
+        online: str = "refit",
+    ):
+        self.system = system
+        self.push = push
+        self.noise = jnp.asarray(positive_number(noise, "mle.noise"))
+        self.contact = known_contact(system, contact, "mle.contact", "the estimator", coulomb=True)
+        if initial not in INITIALS:
+            raise InputError(f"mle.initial: must be one of {INITIALS}, got {initial!r}")
+        self.initial = initial
+        fit = (fit,) if isinstance(fit, str) else tuple(fit)
+        for name in fit:
+            if name not in PARAMETERS:
+                raise InputError(f"mle.fit: {name!r} is not one of {tuple(PARAMETERS)}")
+        if len(set(fit)) != len(fit):
+            raise InputError(f"mle.fit: names repeat in {fit}")
+        if measurement not in MEASUREMENTS:
+            raise InputError(f"mle.measurement: must be one of {MEASUREMENTS}, got {measurement!r}")
+        if measurement == "angle" and any(n.startswith("force_") for n in fit):
+            raise InputError(
+                f"mle.fit: {[n for n in fit if n.startswith('force_')]} need force readings; "
+                "set measurement='force' or 'both'"
+            )
+        if measurement == "force" and "offset" in fit:
+            raise InputError("mle.fit: 'offset' is the angle sensor's; it needs angle readings")
+        if "contact_mu" in fit and self.contact != "coulomb":
+            raise InputError(
+                f"mle.fit: 'contact_mu' needs contact='coulomb' (the contact is {self.contact})"
+            )
+        # Canonical order, so that the parameter layout does not depend on the spelling.
+        self.fit = tuple(n for n in PARAMETERS if n in fit)
+        self.measurement = measurement
+        if force_sensor is not None and not isinstance(force_sensor, ForceSensor):
+            raise InputError(f"mle.force_sensor: must be a ForceSensor, got {force_sensor!r}")
+        self.force_sensor = ForceSensor() if force_sensor is None else force_sensor
+        self.force_noise = jnp.asarray(positive_number(force_noise, "mle.force_noise"))
+        self.sample_rate = positive_number(sample_rate, "mle.sample_rate")
+        interval = positive_number(update_interval, "mle.update_interval")
+        self.update_interval = max(1, round(interval * self.sample_rate))
+        self.iterations = _count(iterations, "mle.iterations", 1)
+        self.restart_iterations = _count(restart_iterations, "mle.restart_iterations", 1)
+        self.final_iterations = _count(final_iterations, "mle.final_iterations", 1)
+        self.starts = _count(starts, "mle.starts", 1)
+        self.damping = jnp.asarray(positive_number(damping, "mle.damping"))
+        self.omega_bound = jnp.asarray(positive_number(omega_bound, "mle.omega_bound"))
+        self.rtol = positive_number(rtol, "mle.rtol")
+        self.atol = positive_number(atol, "mle.atol")
+        self.max_steps = _count(max_steps, "mle.max_steps", 1)
+        self.edges = None if edges is None else _checked_edges(system, edges)
+        if offset_prior is None:
+            self.offset_prior = None
+        else:
+            if "force_offset" not in self.fit:
+                raise InputError("mle.offset_prior: needs 'force_offset' in fit")
+            try:
+                prior = np.asarray(offset_prior, dtype=float)
+            except (TypeError, ValueError):
+                prior = np.full((1,), np.nan)
+            if prior.shape != (2, 2) or not np.isfinite(prior).all() or not (prior[1] > 0).all():
+                raise InputError(
+                    "mle.offset_prior: must be (mean [bx, by], std [sx, sy]) in dyn, finite, "
+                    f"std > 0; got {offset_prior!r}"
+                )
+            self.offset_prior = jnp.asarray(prior)
+        if s0_prior is None:
+            self.s0_prior = None
+        else:
+            try:
+                s0p = np.asarray(s0_prior, dtype=float)
+            except (TypeError, ValueError):
+                s0p = np.full((1,), np.nan)
+            if s0p.shape != (2,) or not np.isfinite(s0p).all() or not s0p[1] > 0:
+                raise InputError(
+                    f"mle.s0_prior: must be (mean, std) in cm, finite, std > 0; got {s0_prior!r}"
+                )
+            self.s0_prior = jnp.asarray(s0p)
+        if online not in ONLINE:
+            raise InputError(f"mle.online: must be one of {ONLINE}, got {online!r}")
+        self.online = online
+        if loss not in LOSSES:
+            raise InputError(f"mle.loss: must be one of {tuple(LOSSES)}, got {loss!r}")
+        self.loss = loss
+        if loss == "gaussian":
+            if loss_scale is not None:
+                raise InputError("mle.loss_scale: the gaussian loss has no scale")
+            self.loss_scale = None
+        else:
+            default = LOSSES[loss]
+            scale = default if loss_scale is None else loss_scale
+            self.loss_scale = positive_number(scale, "mle.loss_scale")
+
+    # -- the parameter vector -------------------------------------------------------
+
+    @property
+    def state_size(self) -> int:
+        """The number of initial-state unknowns: 2 for `"rest"`, n for `"full"`."""
+        return 2 if self.initial == "rest" else self.order
+
+    def parameter_names(self) -> tuple[str, ...]:
+        """One name per entry of θ, e.g. `("s0", "u0", "support_mu")`."""
+        names = ["s0", "u0"] + (
+            ["omega0", "v_T0"][: self.order - 2] if self.initial == "full" else []
+        )
+        for name in self.fit:
+            size = PARAMETERS[name]
+            names += [name] if size == 1 else [f"{name}_{i}" for i in range(size)]
+        return tuple(names)
+
+    def flag_names(self) -> dict[str, int]:
+        """The MLE flags counted in tables: estimates on an end of the edge, singular fits."""
+        return {
+            "at_bound": int(MLEStatus.AT_BOUND),
+            "ill_conditioned": int(MLEStatus.ILL_CONDITIONED),
+        }
+
+    def check_sample_rate(self, rate: float, where: str) -> None:
+        """The update interval counts samples at `sample_rate`: the data must match it."""
+        if float(rate) != self.sample_rate:
+            raise InputError(
+                f"{where}.sample_rate: {self.sample_rate:g} Hz, but the samples come at "
+                f"{float(rate):g} Hz"
+            )
+
+    def estimate(self, times, s_measured, valid, estimate0, solver=None) -> EstimatorRun:
+        """On-line estimates at `times` from the readings so far (see `mle_estimate`)."""
+        del solver  # the model solves use the estimator's own settings
+        return mle_estimate(self, MLEData(times, s_measured, valid), estimate0)
