@@ -2,8 +2,9 @@
 the all-samples fit (`pushjax.mle_fit`, an independent solve on the same readings).
 
 - Refit updates: causal, and the last update equals the all-samples fit.
-- Linearised updates: causal, within 1% of a standard error of the fit, also in
-  Coulomb contact; a NaN reading or a starved solve gives a status, never a NaN.
+- Linearised updates: causal, within 1% of a standard error of the fit; in Coulomb
+  contact, on exact readings, at the simulator's truth; a NaN reading or a starved
+  solve gives a status, never a NaN.
 - The on-line edge bank reports the true edge and the known edge's estimates.
 """
 
@@ -29,22 +30,25 @@ def rolling():
 
 
 def test_linearised_online_updates_coulomb_contact():
-    """Coulomb contact (μ_c = 0.3, `pushjax.simulate` inside the model) updated on-line
-    by linearisation: no failure, finite estimates, and the last estimate within 1% of
-    a standard error of the all-samples fit (`mle_fit`: a restart and 20 LM steps)."""
+    """Coulomb contact (μ_c = 0.3: the model is `pushjax.simulate`, with its stick–slip
+    events; the true push sticks throughout) updated on-line by linearisation, on exact
+    readings: no failure, finite intervals, and the last estimate at the simulator's
+    truth (the fit's own error, ~1e-8 cm here, is far below the solver tolerances'
+    1e-6). With noise, the rolling test below compares with the all-samples fit."""
     system = pushjax.PushSystem(
         pushjax.PAPER_HEPTAGON, finger_radius=1.0, support_mu=0.3, contact_mu=0.3
     )
-    x0, _, data = _readings(system, 0.6, 0.15, 0.5, jax.random.PRNGKey(6))
+    x0, traj, data = _readings(system, 0.6, 0.15, 0.0, None)
     est = pushjax.MLEEstimator(system, PUSH, update_interval=0.025, online="linearised")
     assert est.contact == "coulomb"
     guess = x0.at[1].set(1.5)
     run = jax.jit(lambda d: pushjax.mle_estimate(est, d, guess))(data)
-    fit = jax.jit(lambda d: pushjax.mle_fit(est, d, guess))(data)
-    assert int(run.status) == 0 and int(fit.status) == 0
-    assert bool(jnp.all(jnp.isfinite(run.states)))
-    std = np.asarray(fit.states_std[-1])
-    assert np.all(np.abs(np.asarray(run.states[-1] - fit.states[-1])) < 1e-2 * std)
+    assert int(run.status) == 0
+    assert bool(jnp.all(jnp.isfinite(run.states))) and bool(jnp.all(jnp.isfinite(run.std)))
+    assert np.all(np.asarray(run.std[-1]) > 0)
+    truth = np.array([traj.s[-1], traj.u[-1], traj.omega[-1], traj.v_T[-1]])
+    np.testing.assert_allclose(np.asarray(run.states[-1]), truth, atol=1e-6)
+    np.testing.assert_allclose(np.asarray(run.details.theta), np.asarray(x0[:2]), atol=1e-6)
 
 
 def test_online_edge_bank_reports_the_true_edge_and_its_estimates():
