@@ -44,8 +44,9 @@ def test_linearised_online_updates_coulomb_contact():
     guess = x0.at[1].set(1.5)
     run = jax.jit(lambda d: pushjax.mle_estimate(est, d, guess))(data)
     assert int(run.status) == 0
-    assert bool(jnp.all(jnp.isfinite(run.states))) and bool(jnp.all(jnp.isfinite(run.std)))
-    assert np.all(np.asarray(run.std[-1]) > 0)
+    assert bool(jnp.all(jnp.isfinite(run.states)))
+    # The last update's intervals (before the first update the std is inf: no data).
+    assert np.all(np.isfinite(np.asarray(run.std[-1]))) and np.all(np.asarray(run.std[-1]) > 0)
     truth = np.array([traj.s[-1], traj.u[-1], traj.omega[-1], traj.v_T[-1]])
     np.testing.assert_allclose(np.asarray(run.states[-1]), truth, atol=1e-6)
     np.testing.assert_allclose(np.asarray(run.details.theta), np.asarray(x0[:2]), atol=1e-6)
