@@ -5,9 +5,9 @@ The layers, bottom to top (STYLE.md, "Layers import downward only"): the base mo
 sensing, calibration, experiments, plotting, cli. The test reads every module's
 imports with `ast` (function-local imports included, since they run too) and fails
 on an import of a higher layer, on a cycle between modules (of the imports that run:
-not those for type annotations only), and on a module that
-belongs to no layer. The top-level `pushjax/__init__.py` (the flat public API) and
-`__main__.py` may import anything.
+not those for type annotations only), and on a module that belongs to no layer. The
+top-level `pushjax/__init__.py` (the flat public API) and `__main__.py` may import
+anything.
 """
 
 from __future__ import annotations
@@ -168,7 +168,7 @@ def test_the_layer_order_flags_upward_imports(source, target, expected):
     assert (_layer(target) > _layer(source)) is expected
 
 
-def test_type_only_imports_are_left_out_of_the_runtime_graph(tmp_path):
+def test_type_only_imports_are_left_out_of_the_runtime_graph():
     """The checker itself: an import under `if TYPE_CHECKING:` is in the full graph
     (the layer rule) but not in the runtime one (the cycle rule)."""
     module = PACKAGE / "_estimators" / "_mle" / "_fit.py"

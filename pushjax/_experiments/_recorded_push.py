@@ -61,9 +61,12 @@ from .._estimators._mle import (
     MLEEstimator,
     MLEStatus,
     edge_bank,
+    fitted_sensor,
     mle_fit,
     predicted_readings,
+    pushable_edges,
 )
+from .._estimators._mle._parameters import _system, _unpack
 from .._model._dynamics import contact_frame
 from .._model._push import Push, finger_motion
 from .._model._system import PushSystem
@@ -298,8 +301,6 @@ def true_contact(system: PushSystem, finger, pose) -> tuple[int, float, float]:
     and the edge with the smallest |gap| among those the finger is beside is returned,
     with `u` the contact's position along it (cm, `PushSystem.u_lo`..`u_hi`).
     """
-    from .._estimators._mle import pushable_edges
-
     x, y, theta = (float(v) for v in pose)
     c, s = math.cos(theta), math.sin(theta)
     rot = np.array([[c, -s], [s, c]])
@@ -416,8 +417,6 @@ def prepare_recording(
     """
     names = _estimator_fit(fit)
     if edge not in (None, "auto"):
-        from .._estimators._mle import pushable_edges
-
         if isinstance(edge, bool) or not isinstance(edge, int | np.integer):
             raise InputError(f"estimate.edge: must be an edge index or 'auto', got {edge!r}")
         if edge not in pushable_edges(system):
@@ -560,8 +559,6 @@ def _bank_fn(est, data):
     another: one compiled program serves the bank, each of its edges and the known-edge
     fit (a vmapped bank is a second program as large, and on CPU its lanes wait for the
     slowest edge). The edge is an array leaf, so every edge reuses the program."""
-    from .._estimators._mle import pushable_edges
-
     edges = pushable_edges(est.system)
     fits = [_fit_fn(eqx.tree_at(lambda x: x.system.edge, est, jnp.asarray(e)), data) for e in edges]
     return edge_bank(edges, jax.tree.map(lambda *a: jnp.stack(a), *fits))
@@ -654,15 +651,10 @@ def _estimate(est, data, bank_result, best, recording, push, i_s, i_e, noise) ->
 
 
 def _system_at(est: MLEEstimator, theta) -> PushSystem:
-    from .._estimators._mle._parameters import _system, _unpack
-
     return _system(est, _unpack(est, jnp.asarray(theta)))
 
 
 def _fitted_sensor(est: MLEEstimator, theta) -> ForceSensor:
-    from .._estimators._mle import fitted_sensor
-    from .._estimators._mle._parameters import _unpack
-
     return fitted_sensor(est, _unpack(est, jnp.asarray(theta)))
 
 
