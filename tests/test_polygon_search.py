@@ -8,6 +8,10 @@ over the trials of one system), not through the search's code, which vmaps over
 stacked systems (`pushjax.table1_plant_counts`; its counts are those stated, and
 `benchmarks/polygon_search.py` checks it against this path side by side: its
 compilation alone would take about as long as this file's tests).
+
+The same per-trial path ends each push at the first of its validity conditions to
+fail; on the paper's heptagon most pushes leave the edge or separate, and those
+outcomes and times are checked against `pushjax.simulate` (root-found events).
 """
 
 import math
@@ -77,25 +81,30 @@ def test_search_rejects_a_bad_criterion():
         pushjax.search_table1_polygon(min_valid=31)
 
 
+def _row(vertices, i):
+    """Row `i` of Table 1 on the polygon: its config and its 30 trials."""
+    row = PAPER_TABLE1[i]
+    mu_c = 0.0 if row.contact == "frictionless" else math.inf
+    system = pushjax.PushSystem(
+        vertices, edge=0, finger_radius=1.0, support_mu=0.3, contact_mu=mu_c
+    )
+    config = pushjax.TrialConfig(system, contact=row.contact)
+    trials = pushjax.table1_trials(config, row, 30, jax.random.fold_in(jax.random.PRNGKey(0), i))
+    return config, trials
+
+
 def _plant_counts(vertices):
     """Plant-valid trials per row, one system at a time, through `plant_record`."""
-    base = jax.random.PRNGKey(0)
     counts = []
-    for i, row in enumerate(PAPER_TABLE1):
-        mu_c = 0.0 if row.contact == "frictionless" else math.inf
-        system = pushjax.PushSystem(
-            vertices, edge=0, finger_radius=1.0, support_mu=0.3, contact_mu=mu_c
-        )
-        config = pushjax.TrialConfig(system, contact=row.contact)
-        trials = pushjax.table1_trials(config, row, 30, jax.random.fold_in(base, i))
-        outcome = _outcomes(config, trials)
+    for i in range(len(PAPER_TABLE1)):
+        outcome = _records(*_row(vertices, i)).outcome
         counts.append(int(np.sum(np.asarray(outcome) == PlantOutcome.COMPLETED)))
     return counts
 
 
 @jax.jit
-def _outcomes(config, trials):
-    return jax.vmap(lambda trial: pushjax.plant_record(config, trial).outcome)(trials)
+def _records(config, trials):
+    return jax.vmap(lambda trial: pushjax.plant_record(config, trial))(trials)
 
 
 @pytest.mark.slow
@@ -121,3 +130,27 @@ def test_stacked_trials_equal_one_system_trials():
         one = pushjax.table1_trials(config, row, 30, key)
         for a, b in zip(jax.tree.leaves(one), jax.tree.leaves(both), strict=True):
             np.testing.assert_array_equal(np.asarray(a), np.asarray(b)[k])
+
+
+@pytest.mark.parametrize("i", [1, 4])
+def test_plant_ends_as_the_simulation_does(i):
+    """On the paper's heptagon, row 1 (frictionless) mostly leaves the edge and row 4
+    (rolling) mostly separates. Each trial's plant ends as `pushjax.simulate` of the
+    same push and initial state does (an independent solve: mode switching, the events
+    located by bisection): the same outcome, and at the end of the step in which the
+    simulation's event falls (the plant has no root finder; its steps are a few ms)."""
+    config, trials = _row(PAPER_HEPTAGON, i)
+    record = jax.tree.map(np.asarray, _records(config, trials))
+    outcomes, ends = [], []
+    for k in range(30):
+        push = jax.tree.map(lambda a, k=k: a[k], trials.push)
+        x0 = jnp.asarray(record.states[k, 0])
+        traj = pushjax.simulate(config.system, push, x0, config.duration, num_samples=2)
+        outcomes.append(pushjax.Outcome(int(traj.outcome)).name)
+        ends.append(float(traj.end_time))
+    names = [PlantOutcome(int(o)).name for o in record.outcome]
+    assert names == outcomes
+    ending = {1: "LEFT_EDGE", 4: "SEPARATED"}[i]
+    assert names.count(ending) >= 20
+    lag = record.end_time - np.array(ends)
+    assert np.all(lag >= -1e-9) and np.all(lag < 0.02), lag

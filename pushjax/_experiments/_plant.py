@@ -4,7 +4,8 @@ The plant is the pushed object in the estimator's contact model (frictionless or
 rolling), driven by the trial's finger motion. It is valid while the contact is on the
 edge and $f_n \ge 0$; a terminal event on those conditions ends the solve at the end
 of the step in which one is crossed (steps are a few ms; the outcome, not the exact
-time, is what a trial counts). In rolling contact a nominal friction cone
+time, is what a trial counts); the condition that fired is the outcome, the first in
+index order if several cross in the same step. In rolling contact a nominal friction cone
 $|f_t| \le \mu_c f_n$ (`TrialConfig.cone_mu`; the plant itself is rolling-only) is
 checked without a sampling grid, by integrating the squared excess.
 """
@@ -82,17 +83,26 @@ def conditions(config: TrialConfig, push: Push, n: int, t, y, stop=None, escape=
 
 
 def event(config: TrialConfig, push: Push, n: int, stop=None, escape=False) -> diffrax.Event:
-    """The terminal event on `conditions`.
+    """The terminal event on `conditions`: one condition function per condition, in
+    their index order, so that the solution's `event_mask` says which ended the trial.
 
     No root finder: the trial ends at the end of the step in which a condition is
     crossed (a root finder's lineax solve does not trace inside `shard_map`). Outcomes
-    need only which condition fired, not its exact time.
+    need only which condition fired, not its exact time. Where several cross in the
+    same step, the first in index order is the cause (diffrax's rule for `event_mask`):
+    the plant's own validity before the estimator's escape and stop. All of them are
+    evaluated from one `plant_field` call per point (XLA merges the identical calls),
+    and reading the cause from the mask spares another evaluation at the end.
     """
+    count = 3 + int(escape) + int(stop is not None)
 
-    def cond_fn(t, y, args, **kwargs):
-        return jnp.max(conditions(config, push, n, t, y, stop, escape))
+    def cond_fn(i):
+        def fn(t, y, args, **kwargs):
+            return conditions(config, push, n, t, y, stop, escape)[i]
 
-    return diffrax.Event(cond_fn)
+        return fn
+
+    return diffrax.Event(tuple(cond_fn(i) for i in range(count)))
 
 
 def solve(
@@ -120,8 +130,12 @@ def solve(
 
 
 def finish(config: TrialConfig, sol, ts, n: int, width: int):
-    """Final time/state, sanitised samples, and whether an event fired or the solve
-    succeeded, from a solve with events. Samples past the end hold the final state."""
+    """Final time/state, sanitised samples, the event's cause and whether the solve
+    succeeded, from a solve with `event`. Samples past the end hold the final state.
+
+    The cause is a boolean per condition (`EDGE_LO`...), True for the one whose event
+    ended the solve (at most one); all False when none fired.
+    """
     t_end = sol.ts[1][0]
     y_end = sol.ys[1][0]
     samples = sol.ys[0]
@@ -134,19 +148,23 @@ def finish(config: TrialConfig, sol, ts, n: int, width: int):
     y_end = jnp.where(jnp.isfinite(y_end), y_end, 0.0)
     samples = jnp.where(valid[:, None], samples, y_end[None, :width])
     fired = sol.result == diffrax.RESULTS.event_occurred
+    cause = fired & jnp.stack(sol.event_mask)
     ok = (sol.result == diffrax.RESULTS.successful) & t_ok
-    return t_end, y_end, samples, valid, fired, ok
+    return t_end, y_end, samples, valid, cause, ok
 
 
-def plant_outcome(config: TrialConfig, push: Push, x0, t_end, x_end, fired, ok) -> Array:
-    """The `PlantOutcome` of a solve that ended at `t_end` in `x_end`."""
-    _, force = plant_field(config, push, t_end, x_end)
-    which = jnp.argmax(violation(config, x_end, force))
-    on_edge = (which == EDGE_LO) | (which == EDGE_HI)
+def plant_outcome(config: TrialConfig, push: Push, x0, t_end, cause, ok) -> Array:
+    """The `PlantOutcome` of a solve that ended at `t_end`; `cause` is `finish`'s
+    (the plant's conditions first) and `ok` whether the solve otherwise succeeded."""
+    on_edge = cause[EDGE_LO] | cause[EDGE_HI]
     outcome = jnp.where(
-        fired,
-        jnp.where(on_edge, PlantOutcome.LEFT_EDGE, PlantOutcome.SEPARATED),
-        jnp.where(ok & (t_end >= config.duration), PlantOutcome.COMPLETED, PlantOutcome.FAILED),
+        on_edge,
+        PlantOutcome.LEFT_EDGE,
+        jnp.where(
+            cause[SEPARATION],
+            PlantOutcome.SEPARATED,
+            jnp.where(ok & (t_end >= config.duration), PlantOutcome.COMPLETED, PlantOutcome.FAILED),
+        ),
     )
     _, force0 = plant_field(config, push, 0.0, x0)
     invalid0 = jnp.max(violation(config, x0, force0)) >= 0
@@ -170,8 +188,8 @@ def plant_record(config: TrialConfig, trial: Trial) -> PlantRecord:
 
     y0 = jnp.concatenate([trial.state0, jnp.zeros(1)])
     sol = solve(config, rhs, y0, ts, event(config, push, n), jump_times(push))
-    t_end, y_end, samples, valid, fired, ok = finish(config, sol, ts, n, n + 1)
-    outcome = plant_outcome(config, push, trial.state0, t_end, y_end[:n], fired, ok)
+    t_end, y_end, samples, valid, cause, ok = finish(config, sol, ts, n, n + 1)
+    outcome = plant_outcome(config, push, trial.state0, t_end, cause, ok)
     states = jax.vmap(lambda t, x: full_state(config.system, push, t, x))(ts, samples[:, :n])
     key = jax.random.wrap_key_data(trial.key)
     readings = measure_angles(sensor, config.system.finger_radius, states[:, 0], key)

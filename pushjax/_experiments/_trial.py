@@ -40,7 +40,6 @@ from ._plant import (
     ESCAPE,
     STOP,
     PlantOutcome,
-    conditions,
     cone_excess,
     event,
     finish,
@@ -153,14 +152,11 @@ def _joint_trial(config: TrialConfig, obs: AbstractContinuousObserver, trial: Tr
         jump_times(push),
         adjoint=diffrax.ForwardMode(),
     )
-    t_end, y_end, samples, valid, fired, ok = finish(config, sol, ts, n, 2 * n + m + 1)
-    which = jnp.argmax(conditions(config, push, n, t_end, y_end, stop, escape=True))
-    singular = fired & (which == STOP) if stop is not None else jnp.asarray(False)
-    escaped = fired & (which == ESCAPE)
+    t_end, y_end, samples, valid, cause, ok = finish(config, sol, ts, n, 2 * n + m + 1)
+    singular = cause[STOP] if stop is not None else jnp.asarray(False)
+    escaped = cause[ESCAPE]
     stopped = singular | escaped
-    outcome = plant_outcome(
-        config, push, trial.state0, t_end, y_end[:n], fired & ~stopped, ok | stopped
-    )
+    outcome = plant_outcome(config, push, trial.state0, t_end, cause, ok | stopped)
     outcome = jnp.where(
         stopped & (outcome != PlantOutcome.INVALID_INITIAL), PlantOutcome.STOPPED, outcome
     )
