@@ -14,6 +14,9 @@ Measures, in one run:
 - the paper's 100 s (rolling) / 600 s (frictionless) of computer time per simulated
   second;
 - Table 1's outcome counts at rtol = atol = 1e-8 and 10× tighter, side by side;
+- the compile cache: `pushjax table1 --json` twice, each in a fresh process, on an
+  empty cache directory of its own (the process wall times, their ratio, and whether
+  the rows are the same);
 - a profile of what bounds the run: steps per trial, and the cost of one observer
   right-hand side (friction jet, Lie derivatives) against one plant evaluation.
 
@@ -230,12 +233,56 @@ def _reference(batches, results, count):
     return out
 
 
+def _cache_check() -> dict:
+    """`pushjax table1 --json` twice, each in a new process, sharing an empty compile
+    cache: the first compiles and stores, the second loads. Wall times of the whole
+    processes (start-up and import included), as a user waits for them."""
+    import subprocess
+    import tempfile
+
+    runs = []
+    with tempfile.TemporaryDirectory() as tmp:
+        env = {**os.environ, "PUSHJAX_CACHE_DIR": str(Path(tmp) / "cache")}
+        env.pop("PUSHJAX_NO_CACHE", None)
+        # The console script's entry point (`_pushjax_cli.main`), on this checkout.
+        root = str(Path(pushjax.__file__).resolve().parents[1])
+        env["PYTHONPATH"] = os.pathsep.join([root, env.get("PYTHONPATH", "")]).rstrip(os.pathsep)
+        command = [sys.executable, "-c", "import sys, _pushjax_cli; sys.exit(_pushjax_cli.main())"]
+        for k in range(2):
+            out = Path(tmp) / f"run{k}"
+            start = time.perf_counter()
+            done = subprocess.run(
+                [*command, "table1", "--json", "--out", str(out)],
+                env=env,
+                capture_output=True,
+                text=True,
+                check=True,
+            )
+            wall = time.perf_counter() - start
+            doc = json.loads(done.stdout)
+            runs.append(
+                {
+                    "process_wall_s": wall,
+                    **{k: doc[k] for k in ("wall_s", "compile_s", "run_s")},
+                    "rows": doc["rows"],
+                }
+            )
+    first, second = runs
+    return {
+        "first": {k: v for k, v in first.items() if k != "rows"},
+        "second": {k: v for k, v in second.items() if k != "rows"},
+        "ratio": first["process_wall_s"] / second["process_wall_s"],
+        "same_rows": first["rows"] == second["rows"],
+    }
+
+
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--sizes", default="30,180,1000", help="trial counts for throughput")
     p.add_argument("--reference", type=int, default=2, help="SciPy trials per contact type")
     p.add_argument("--tighter", type=float, default=1e-9, help="rtol = atol of the check")
     p.add_argument("--skip-tolerance-check", action="store_true")
+    p.add_argument("--skip-cache-check", action="store_true")
     p.add_argument("--out", default="results/bench_table1")
     p.add_argument(
         "--previous", metavar="REV", help="also run the 180 trials on pushjax at this revision"
@@ -363,7 +410,18 @@ def main(argv=None):
             "first_call_s_tighter": wall_tight,
         }
 
-    # 5. What bounds it.
+    # 5. The persistent compile cache, through the command line.
+    if not args.skip_cache_check:
+        report["cache_check"] = c = _cache_check()
+        print(
+            f"pushjax table1, fresh processes on an empty cache: first "
+            f"{c['first']['process_wall_s']:.1f} s (compile_s {c['first']['compile_s']:.1f}), "
+            f"second {c['second']['process_wall_s']:.1f} s (compile_s "
+            f"{c['second']['compile_s']:.1f}): {c['ratio']:.2f}x; same rows: {c['same_rows']}",
+            flush=True,
+        )
+
+    # 6. What bounds it.
     report["rhs_profile_s_per_state"] = _rhs_profile()
     report["peak"] = _flop_fraction(results, second)
     report["load_average_end"] = os.getloadavg()
@@ -413,6 +471,13 @@ def main(argv=None):
                 f"  {a['contact']:12s} a_F={a['a_F']:<4g} lam={a['lambda']:<4g} "
                 + " ".join(f"{k}={a[k]}|{b[k]}" for k in keys)
             )
+    if "cache_check" in report:
+        c = report["cache_check"]
+        lines.append(
+            f"compile cache: pushjax table1 in a fresh process, empty cache "
+            f"{c['first']['process_wall_s']:.1f} s, then again {c['second']['process_wall_s']:.1f}"
+            f" s ({c['ratio']:.2f}x); same rows: {c['same_rows']}"
+        )
     lines.append(f"RHS profile (s per state): {report['rhs_profile_s_per_state']}")
     peak = report["peak"]
     lines.append(
@@ -488,6 +553,20 @@ def _write_results_page(report):
                         report["peak"]["matmul_peak_gflop_s"],
                     ],
                     ["fraction of the peak", report["peak"]["fraction_of_peak"]],
+                    *(
+                        [
+                            [
+                                f"`pushjax table1` in a fresh process, {which} (s)",
+                                report["cache_check"][key]["process_wall_s"],
+                            ]
+                            for which, key in (
+                                ("empty compile cache", "first"),
+                                ("cache filled by the first", "second"),
+                            )
+                        ]
+                        if "cache_check" in report
+                        else []
+                    ),
                 ],
             ),
         ),
