@@ -52,7 +52,7 @@ import numpy as np  # noqa: E402
 import pushjax  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).parent))
-from _results_page import code, table, write_page  # noqa: E402
+from _results_page import code, cpu_model, table, write_page  # noqa: E402
 
 #: The edge bank is "confident" when its chosen edge has at least this posterior.
 CONFIDENT = 0.9
@@ -326,6 +326,11 @@ def main(argv=None):
     estimators = [e for e in args.estimators.split(",") if e]
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
+    print(
+        f"{cpu_model()}, {os.cpu_count()} cores; devices: {len(jax.devices())} x "
+        f"{jax.devices()[0].device_kind} ({jax.default_backend()})",
+        flush=True,
+    )
 
     rows, cost = run_noise_levels(args, estimators)
     goals = targets(rows)

@@ -69,8 +69,8 @@ import pushjax  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import _peak  # noqa: E402
+from _results_page import cpu_model, write_page  # noqa: E402
 from _results_page import table as md_table  # noqa: E402
-from _results_page import write_page  # noqa: E402
 
 # The SciPy port (`_scipy_reference`) is imported where it is used: a `--time-only` run
 # of a previous pushjax version must not need the current version's internals.
@@ -770,6 +770,7 @@ def main(argv=None):
         "reference": REFERENCE,
         "machine": {
             "platform": platform.platform(),
+            "cpu_model": cpu_model(),
             "cpu_count": os.cpu_count(),
             "devices": len(jax.devices()),
             "jax": jax.__version__,
@@ -781,6 +782,7 @@ def main(argv=None):
         "contacts": {},
     }
     log(
+        f"{cpu_model()}, {os.cpu_count()} cores; "
         f"devices: {len(jax.devices())} x {jax.devices()[0].device_kind} "
         f"({jax.default_backend()}), XLA_FLAGS {os.environ.get('XLA_FLAGS', '')!r}"
     )

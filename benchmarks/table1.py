@@ -56,7 +56,7 @@ import pushjax  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).parent))
 import _peak  # noqa: E402
-from _results_page import table, write_page  # noqa: E402
+from _results_page import cpu_model, table, write_page  # noqa: E402
 
 # The SciPy reference (`_gho_reference`) is imported where it is used, so that a
 # `--time-only` run of an earlier pushjax (`--previous`) needs none of its internals.
@@ -296,12 +296,14 @@ def main(argv=None):
     out.mkdir(parents=True, exist_ok=True)
     report = {
         "devices": [str(d) for d in jax.devices()],
+        "cpu_model": cpu_model(),
         "cpu_count": os.cpu_count(),
         "load_average_start": os.getloadavg(),
         "pushjax_file": pushjax.__file__,
         "xla_flags": os.environ.get("XLA_FLAGS", ""),
     }
     print(
+        f"{report['cpu_model']}, {os.cpu_count()} cores; "
         f"devices: {len(jax.devices())} x {jax.devices()[0].device_kind} {report['devices']}, "
         f"load average {report['load_average_start']}, XLA_FLAGS {report['xla_flags']!r}"
     )
@@ -427,7 +429,8 @@ def main(argv=None):
     report["load_average_end"] = os.getloadavg()
 
     lines = [
-        f"devices {report['devices']} (cpu_count {report['cpu_count']}), load average "
+        f"{report['cpu_model']}: devices {report['devices']} (cpu_count {report['cpu_count']}), "
+        "load average "
         f"{report['load_average_start']} -> {report['load_average_end']}",
         f"Table 1, 180 trials: compile {t['compile_s']:.1f} s, wall after compile "
         f"{t['wall_after_compile_s']:.2f} s (targets 10 s, 1 s), "
