@@ -215,8 +215,9 @@ def run_table1(args) -> dict:
         print(
             f"[table1] {args.trials} trials per row on {len(jax.devices())} device(s)"
             + (f" of {jax.process_count()} processes" if args.distributed else "")
-            + "; tracing and compiling (about a minute per contact type and estimator on a "
-            "laptop CPU, less when the compile cache has them) ...",
+            + "; tracing and compiling (on 2 CPU cores about 10 s for the GHO rows, up to a "
+            "minute per contact type for the sampled estimators; less when the compile cache "
+            "has them) ...",
             file=sys.stderr,
         )
     with _stdout_to_stderr(args.distributed), compile_timer() as compiling:
