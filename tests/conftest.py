@@ -22,6 +22,11 @@ The console script's XLA flag (`_pushjax_cli.configure_xla`: XLA's classic CPU
 fusion emitters, which compile pushjax's programs about 1.6x faster) is set here too,
 before JAX starts, so the tests compile what the commands compile.
 
+The commands called in-process (`pushjax._cli.main`) turn JAX's persistent compile
+cache on, as the console script does; `PUSHJAX_CACHE_DIR` points it at a temporary
+directory of each test process (removed at its exit), so that the tests neither write
+to the user's cache nor load programs from an earlier run, as on a fresh machine.
+
 After each test module, `_release_compiled_programs` empties JAX's in-memory caches
 (`jax.clear_caches`): a worker that runs many modules otherwise keeps every program it
 ever compiled, and CI once aborted inside XLA's compiler after 70 minutes of that. A
@@ -30,8 +35,13 @@ module's own programs stay cached while it runs.
 
 import gc
 import os
+import tempfile
 
 import _pushjax_cli
+
+# The in-process commands' compile cache: this process's own, never the user's.
+_CACHE = tempfile.TemporaryDirectory(prefix="pushjax-test-cache-")
+os.environ["PUSHJAX_CACHE_DIR"] = _CACHE.name
 
 # The console script's XLA setting (`_pushjax_cli.configure_xla`), before JAX starts:
 # the tests run the programs users' commands compile, and compile them faster.
