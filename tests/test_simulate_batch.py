@@ -8,13 +8,8 @@ The world frame has the contact normal n (finger centre → contact) pointing no
 `phi = pi/2`, so `n = (0, 1)` and `T = J n = (-1, 0)`.
 """
 
-import json
 import logging
-import os
-import subprocess
-import sys
 import textwrap
-from pathlib import Path
 
 import equinox as eqx
 import jax
@@ -25,6 +20,7 @@ import pytest
 import pushjax
 from pushjax import Outcome
 from pushjax._simulation import _simulate as _simulate_module
+from tests.fresh_process import run_json
 
 NUM_SAMPLES = 41
 DURATION = jnp.asarray(0.5)
@@ -309,14 +305,7 @@ _SHARDED = textwrap.dedent(
 def test_simulate_batch_sharded_over_two_devices_equals_vmap():
     """On 2 CPU devices (a fresh process), 5 trials in chunks of 2 (2 chunks per device,
     3 copies of padding) equal `jax.jit(jax.vmap(simulate))` of the same states."""
-    flags = f"{os.environ.get('XLA_FLAGS', '')} --xla_force_host_platform_device_count=2"
-    env = dict(os.environ, XLA_FLAGS=flags.strip())
-    code = _SHARDED.format(tests=str(Path(__file__).parent))
-    out = subprocess.run(
-        [sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=900
-    )
-    assert out.returncode == 0, out.stderr[-3000:]
-    doc = json.loads(out.stdout.strip().splitlines()[-1])
+    doc = run_json(_SHARDED, devices=2)
     assert doc["shards"] == 2
     sharded, vmapped = doc["outcomes"]
     assert sharded == vmapped

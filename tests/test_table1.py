@@ -8,11 +8,7 @@ of its own.
 
 import json
 import math
-import os
-import subprocess
-import sys
 import textwrap
-from pathlib import Path
 
 import jax
 import jax.numpy as jnp
@@ -21,6 +17,7 @@ import pytest
 
 import pushjax
 from pushjax._cli import main
+from tests.fresh_process import run_json
 
 # Trial 0: zero gain from a 0.4 cm error. Trials 1-7: small errors from random points.
 SMALL_ERRORS = [0.04, -0.04, 0.05, -0.05, 0.03, -0.03, 0.045]
@@ -149,16 +146,7 @@ _SHARDED = textwrap.dedent(
 
 def test_sharded_run_matches_one_device(rolling):
     _, _, _, result = rolling
-    # The parent's XLA flags too (conftest's `_pushjax_cli.configure_xla`), so that the
-    # two runs differ only in the device count.
-    flags = f"{os.environ.get('XLA_FLAGS', '')} --xla_force_host_platform_device_count=4"
-    env = dict(os.environ, XLA_FLAGS=flags.strip())
-    code = _SHARDED.format(tests=str(Path(__file__).parent))
-    out = subprocess.run(
-        [sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=900
-    )
-    assert out.returncode == 0, out.stderr[-3000:]
-    sharded = json.loads(out.stdout.strip().splitlines()[-1])
+    sharded = run_json(_SHARDED, devices=4)
     np.testing.assert_array_equal(sharded["outcome"], np.asarray(result.outcome))
     np.testing.assert_array_equal(sharded["num_steps"], np.asarray(result.num_steps))
     np.testing.assert_allclose(sharded["u_hat"], np.asarray(result.u_hat), rtol=0, atol=1e-10)
