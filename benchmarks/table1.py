@@ -240,7 +240,7 @@ def _cache_check() -> dict:
     import subprocess
     import tempfile
 
-    runs = []
+    times, rows = [], []
     with tempfile.TemporaryDirectory() as tmp:
         env = {**os.environ, "PUSHJAX_CACHE_DIR": str(Path(tmp) / "cache")}
         env.pop("PUSHJAX_NO_CACHE", None)
@@ -248,11 +248,10 @@ def _cache_check() -> dict:
         root = str(Path(pushjax.__file__).resolve().parents[1])
         env["PYTHONPATH"] = os.pathsep.join([root, env.get("PYTHONPATH", "")]).rstrip(os.pathsep)
         command = [sys.executable, "-c", "import sys, _pushjax_cli; sys.exit(_pushjax_cli.main())"]
-        for k in range(2):
-            out = Path(tmp) / f"run{k}"
+        for run in range(2):
             start = time.perf_counter()
             done = subprocess.run(
-                [*command, "table1", "--json", "--out", str(out)],
+                [*command, "table1", "--json", "--out", str(Path(tmp) / f"run{run}")],
                 env=env,
                 capture_output=True,
                 text=True,
@@ -260,19 +259,16 @@ def _cache_check() -> dict:
             )
             wall = time.perf_counter() - start
             doc = json.loads(done.stdout)
-            runs.append(
-                {
-                    "process_wall_s": wall,
-                    **{k: doc[k] for k in ("wall_s", "compile_s", "run_s")},
-                    "rows": doc["rows"],
-                }
+            times.append(
+                {"process_wall_s": wall, **{k: doc[k] for k in ("wall_s", "compile_s", "run_s")}}
             )
-    first, second = runs
+            rows.append(doc["rows"])
+    first, second = times
     return {
-        "first": {k: v for k, v in first.items() if k != "rows"},
-        "second": {k: v for k, v in second.items() if k != "rows"},
+        "first": first,
+        "second": second,
         "ratio": first["process_wall_s"] / second["process_wall_s"],
-        "same_rows": first["rows"] == second["rows"],
+        "same_rows": rows[0] == rows[1],
     }
 
 
