@@ -9,9 +9,10 @@ promotion (e.g. `ccw_vertices - c`, shapes `(n, 2)` and `(2,)`, in
 Hypothesis profiles (tests set `max_examples` and `deadline` themselves):
 
 - `ci`, selected when the `CI` environment variable is set (`.ci/run` runs with
-  `CI=true`): derandomized, so every run tries the same examples and a failure in CI
-  reproduces on any machine with the same command; no example database (a fresh
-  clone has none to replay).
+  `CI=true`): derandomized, so every run tries the same examples, and a failure in
+  CI reproduces with the same command wherever the same Hypothesis release and the
+  same code are installed (`constraints.txt` pins the release; another release may
+  draw other examples); no example database (a fresh clone has none to replay).
 - `dev`, otherwise: random examples, with the local example database
   (`.hypothesis/`) replaying any failure found before.
 
@@ -22,26 +23,60 @@ The console script's XLA flag (`_pushjax_cli.configure_xla`: XLA's classic CPU
 fusion emitters, which compile pushjax's programs about 1.6x faster) is set here too,
 before JAX starts, so the tests compile what the commands compile.
 
-The commands called in-process (`pushjax._cli.main`) turn JAX's persistent compile
-cache on, as the console script does; `PUSHJAX_CACHE_DIR` points it at a temporary
-directory of each test process (removed at its exit), so that the tests neither write
-to the user's cache nor load programs from an earlier run, as on a fresh machine.
+Equinox's runtime checks: the suite runs with `EQX_ON_ERROR=nan`, as the `pushjax`
+console script does (`_pushjax_cli.main`), unless the environment sets it. With
+Equinox's default (`raise`) each check inside a compiled solve is a host callback, and
+JAX writes no program with a host callback to its persistent cache; with `nan` a check
+that fired would fill the output with NaN, which every test that asserts finite
+results would catch. The library itself never sets it. The notebooks
+(`test_notebooks.py`) run in kernels with Equinox's default, as a user's do, so the
+default is exercised too.
 
-After each test module, `_release_compiled_programs` empties JAX's in-memory caches
-(`jax.clear_caches`): a worker that runs many modules otherwise keeps every program it
-ever compiled, and CI once aborted inside XLA's compiler after 70 minutes of that. A
-module's own programs stay cached while it runs.
+The persistent compilation cache: one directory for the whole run, shared by the
+xdist workers and by every module (`jax.clear_caches` below empties only the
+in-memory caches, so a program another module or worker compiled is loaded, not
+compiled again), and kept for the next run on the same checkout:
+`.pytest_cache/pushjax-jax` under the repository root (a fresh clone starts empty),
+or `$PUSHJAX_TEST_CACHE_DIR`; `PUSHJAX_TEST_CACHE_DIR=off` compiles everything, as
+on a fresh machine. Programs that compile in under `_MIN_COMPILE_S` are not written.
+The commands called in-process (`pushjax._cli.main`) turn JAX's persistent cache on
+in `PUSHJAX_CACHE_DIR`, which points at the same directory, so they never write to the
+user's own cache. Above `_MAX_CACHE_BYTES` the oldest entries are removed at the
+start of a run.
 """
 
 import gc
 import os
-import tempfile
+from pathlib import Path
 
 import _pushjax_cli
 
-# The in-process commands' compile cache: this process's own, never the user's.
-_CACHE = tempfile.TemporaryDirectory(prefix="pushjax-test-cache-")
-os.environ["PUSHJAX_CACHE_DIR"] = _CACHE.name
+# Before Equinox is imported (by pushjax, or by anything else).
+os.environ.setdefault("EQX_ON_ERROR", "nan")
+
+_ROOT = Path(__file__).resolve().parent.parent
+_MIN_COMPILE_S = 0.2
+_MAX_CACHE_BYTES = 3 * 2**30
+
+
+def _test_cache() -> Path | None:
+    """The run's compile-cache directory (module docstring), None when switched off."""
+    chosen = os.environ.get("PUSHJAX_TEST_CACHE_DIR", "").strip()
+    if chosen.lower() in ("off", "0", "none"):
+        return None
+    return Path(chosen).expanduser() if chosen else _ROOT / ".pytest_cache" / "pushjax-jax"
+
+
+_CACHE_DIR = _test_cache()
+if _CACHE_DIR is None:
+    # The in-process commands' cache: off as well (a temporary one would still be
+    # shared by their programs, unlike a fresh machine's first run).
+    os.environ["PUSHJAX_NO_CACHE"] = "1"
+else:
+    _CACHE_DIR.mkdir(parents=True, exist_ok=True)
+    os.environ["PUSHJAX_CACHE_DIR"] = str(_CACHE_DIR)
+    os.environ["JAX_COMPILATION_CACHE_DIR"] = str(_CACHE_DIR)
+    os.environ["JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS"] = str(_MIN_COMPILE_S)
 
 # The console script's XLA setting (`_pushjax_cli.configure_xla`), before JAX starts:
 # the tests run the programs users' commands compile, and compile them faster.
@@ -56,6 +91,60 @@ from hypothesis import strategies as st  # noqa: E402
 import pushjax  # noqa: E402
 
 assert jax.config.jax_enable_x64
+
+
+def _prune_cache(directory: Path, limit: int) -> None:
+    """Remove the least recently written entries until the directory holds `limit`
+    bytes at most (JAX's own size limit would need the `filelock` package)."""
+    entries = sorted(directory.glob("*-cache"), key=lambda f: f.stat().st_mtime)
+    total = sum(f.stat().st_size for f in entries)
+    for f in entries:
+        if total <= limit:
+            break
+        total -= f.stat().st_size
+        f.unlink(missing_ok=True)
+
+
+def pytest_configure(config):
+    # Once per run, in the controlling process (xdist workers have `workerinput`).
+    if _CACHE_DIR is not None and not hasattr(config, "workerinput"):
+        _prune_cache(_CACHE_DIR, _MAX_CACHE_BYTES)
+
+
+#: Seconds each of the slowest files took (summed test time, a clean-clone `.ci/run` of
+#: 34133c3 on 2 cores): the files are collected in this order, longest first, and
+#: xdist (`--dist=loadfile --no-loadscope-reorder`) hands them out in that order, so
+#: that no worker is left running a long file alone at the end. Files not listed
+#: follow in name order. Approximate: only the order matters.
+FILE_SECONDS = {
+    "test_mle.py": 357,
+    "test_mle_online.py": 347,
+    "test_estimate.py": 328,
+    "test_newton.py": 215,
+    "test_simulate_batch.py": 196,
+    "test_notebooks.py": 159,
+    "test_table1.py": 116,
+    "test_table1_estimators.py": 107,
+    "test_calibration.py": 99,
+    "test_support_pressure.py": 95,
+    "test_gho.py": 83,
+    "test_force_sensor.py": 80,
+    "test_friction_jet.py": 76,
+    "test_calibration_cli.py": 72,
+    "test_ekf.py": 71,
+    "test_compile_cache.py": 67,
+    "test_observability.py": 63,
+    "test_maximal_coordinates.py": 53,
+    "test_distributed.py": 51,
+    "test_sensor_trial.py": 50,
+    "test_polygon_search.py": 49,
+    "test_mle_options.py": 44,
+}
+
+
+def pytest_collection_modifyitems(config, items):
+    """Longest files first (`FILE_SECONDS`); a stable sort keeps each file's order."""
+    items.sort(key=lambda item: -FILE_SECONDS.get(item.path.name, 0))
 
 
 @pytest.fixture(scope="module", autouse=True)

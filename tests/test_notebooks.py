@@ -4,7 +4,8 @@ shows each of its figures inline, once.
 Parametrised over `notebooks/*.ipynb`, so new notebooks are picked up. Each runs in a
 fresh `python3` kernel with `notebooks/` as its working directory; a cell that raises
 fails the test with the cell's traceback. The kernel gets the environment without
-`MPLBACKEND` (CI sets it to Agg), as in a Jupyter session, so matplotlib uses the
+`MPLBACKEND` (CI sets it to Agg) and without `EQX_ON_ERROR` (so Equinox's
+runtime checks raise, their default), as in a Jupyter session, so matplotlib uses the
 kernel's inline backend: a library that selected a backend itself would lose the
 figures, and a cell that also returned its Figure would show it twice. Marked slow
 (each kernel compiles its own simulations), but part of the default run.
@@ -38,7 +39,9 @@ def test_notebook_runs(path):
         kernel_name="python3",
         resources={"metadata": {"path": str(path.parent)}},
     )
-    env = {k: v for k, v in os.environ.items() if k != "MPLBACKEND"}
+    # Equinox's default runtime checks (`raise`), as in a user's kernel: the rest of the
+    # suite runs with `EQX_ON_ERROR=nan` (conftest.py).
+    env = {k: v for k, v in os.environ.items() if k not in ("MPLBACKEND", "EQX_ON_ERROR")}
     client.execute(env=env)  # raises CellExecutionError on the first failing cell
     for k, cell in enumerate(notebook.cells):
         if cell.cell_type == "code":
