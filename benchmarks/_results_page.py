@@ -77,12 +77,15 @@ def write_page(
     summary: str = "",
     info: dict[str, str] | None = None,
     argv: Sequence[str] | None = None,
+    directory: Path | None = None,
 ) -> Path:
     """Write `docs/results/<name>.md` and return its path.
 
     `sections` are `(heading, markdown)` pairs (tables from `table`, text, code
     blocks); `summary` is a paragraph under the title; `info` the `machine()` record
-    (taken now if not given); `argv` the command line (default `sys.argv`).
+    (taken now if not given); `argv` the command line (default `sys.argv`);
+    `directory` the folder to write to instead of `docs/results/` (a `--quick` run
+    passes its output directory, so that its numbers never reach the site).
     """
     info = machine() if info is None else info
     argv = sys.argv if argv is None else argv
@@ -118,8 +121,9 @@ def write_page(
         lines += [summary, ""]
     for heading, body in sections:
         lines += [f"## {heading}", "", body.rstrip(), ""]
-    RESULTS.mkdir(parents=True, exist_ok=True)
-    path = RESULTS / f"{name}.md"
+    folder = RESULTS if directory is None else Path(directory)
+    folder.mkdir(parents=True, exist_ok=True)
+    path = folder / f"{name}.md"
     path.write_text("\n".join(lines))
     print(f"wrote {path}")
     return path

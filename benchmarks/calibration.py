@@ -21,9 +21,15 @@ Rows:
   by `scipy.optimize.least_squares`, the best any method could do on this noise.
 
 Run `python benchmarks/calibration.py` (the target case; about 10 min on 2 CPU cores)
-or `--quick` (4 pushes of 0.5 s at 400 Hz). The table is printed and written to
-`--out` (default `results/calibration_benchmark.txt`, and `.json` beside it), and as a
-page of the documentation site, `docs/results/calibration.md`.
+or `--quick` (2 pushes of 0.5 s at 400 Hz: the same code, no statistical target asserted).
+The table is printed and written to `--out` (a file, default
+`results/calibration_benchmark.txt`, and `.json` beside it; a directory gets
+`calibration_benchmark.txt` inside; a quick run without `--out` writes to a temporary
+directory), and, in a full run, as a page of the documentation site,
+`docs/results/calibration.md` (a quick run writes the page beside its output).
+
+Targets (a full run exits 1 when it misses one): issue 5's, |δ̂ - δ| < 0.1° and
+|b̂ - b| < 5% of |b|; and the Gauss-Newton fit converged.
 """
 
 from __future__ import annotations
@@ -36,14 +42,20 @@ import tempfile
 import time
 from pathlib import Path
 
-import jax
-import jax.numpy as jnp
-import numpy as np
-from scipy.optimize import least_squares
+import _pushjax_cli
 
-import pushjax
+# The console script's XLA setting, before JAX starts (docs: "Compiling faster on CPU").
+_pushjax_cli.configure_xla()
+
+import jax  # noqa: E402
+import jax.numpy as jnp  # noqa: E402
+import numpy as np  # noqa: E402
+from scipy.optimize import least_squares  # noqa: E402
+
+import pushjax  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _quick import Targets, add_quick  # noqa: E402
 from _results_page import table, write_page  # noqa: E402
 
 HEPTAGON = [[0.0, 0.0], [6.0, 0.0], [7.0, 2.5], [5.5, 5.0], [2.5, 5.5], [-0.5, 4.0], [-1.0, 1.5]]
@@ -134,11 +146,18 @@ def _oracle(noisy, true_forces):
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--quick", action="store_true", help="4 pushes of 0.5 s at 400 Hz")
+    add_quick(parser, "2 pushes of 0.5 s at 400 Hz")
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--out", default="results/calibration_benchmark.txt")
+    parser.add_argument(
+        "--out", help="report file (default results/calibration_benchmark.txt) or directory"
+    )
     args = parser.parse_args(argv)
-    count, duration, rate = (4, 0.5, 400.0) if args.quick else (20, 1.5, 2000.0)
+    if args.out is None and args.quick:
+        args.out = tempfile.mkdtemp(prefix="pushjax-quick-calibration-")
+    out = Path(args.out or "results/calibration_benchmark.txt")
+    if out.is_dir() or not out.suffix:
+        out = out / "calibration_benchmark.txt"
+    count, duration, rate = (2, 0.5, 400.0) if args.quick else (20, 1.5, 2000.0)
     system = pushjax.PushSystem(HEPTAGON, 0, finger_radius=1.0, support_mu=0.3, contact_mu=0.0)
 
     start = time.perf_counter()
@@ -207,6 +226,26 @@ def main(argv=None) -> int:
     }
     met = abs(rows[0]["rotation_error_deg"]) < 0.1 and rows[0]["offset_error_pct"] < 5
     report["target_met"] = met
+    goals = Targets(args.quick)
+    goals.check(
+        "rotation",
+        abs(rows[0]["rotation_error_deg"]) < 0.1,
+        f"|δ err| = {abs(rows[0]['rotation_error_deg']):.4f}°",
+        "issue 5: δ within 0.1° from 20 pushes of 1.5 s at 0.5° scatter",
+    )
+    goals.check(
+        "offset",
+        rows[0]["offset_error_pct"] < 5,
+        f"|b err| = {rows[0]['offset_error_pct']:.3f}% of |b|",
+        "issue 5: b within 5% of its size",
+    )
+    goals.check(
+        "converged",
+        result.converged,
+        f"converged {result.converged} after {result.iterations} iterations",
+        "the Gauss-Newton fit must stop on its tolerance, not on max_iterations",
+    )
+    report["targets"] = goals.rows()
     lines = [
         f"calibration benchmark: {count} pushes of {duration} s at {rate:g} Hz "
         f"(backend {jax.default_backend()})",
@@ -232,17 +271,17 @@ def main(argv=None) -> int:
         f"evaluations, converged {result.converged}",
         f"wall: record {t_record:.0f} s, calibrate {t_cal:.0f} s",
     ]
+    lines += ["", goals.report()]
     text = "\n".join(lines)
     print(text)
-    out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(text + "\n")
     out.with_suffix(".json").write_text(json.dumps(report, indent=2) + "\n")
-    _write_results_page(report)
-    return 0
+    _write_results_page(report, out.parent if args.quick else None)
+    return goals.exit_code()
 
 
-def _write_results_page(report):
+def _write_results_page(report, directory=None):
     case = report["case"]
     rows = [
         [
@@ -292,8 +331,13 @@ def _write_results_page(report):
     write_page(
         "calibration",
         "Force-sensor calibration from pushes",
-        [("Estimates", table(header, rows)), ("Details", table(["measure", "value"], details))],
+        [
+            ("Estimates", table(header, rows)),
+            ("Details", table(["measure", "value"], details)),
+            ("Targets", table(["target", "measured", "met", "why"], report["targets"])),
+        ],
         summary=summary,
+        directory=directory,
     )
 
 

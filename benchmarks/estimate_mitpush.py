@@ -14,20 +14,37 @@ The Cramér–Rao bound is that of the same data under the estimator's noise mod
 (`pushjax.mle_information`); the oscillation is outside the model, so the estimator
 cannot reach it. The baseline is "the object does not move".
 
-    python benchmarks/estimate_mitpush.py --trials 10
+    python benchmarks/estimate_mitpush.py [--trials 10] [--out results/bench_estimate_mitpush]
+
+Written to `DIR/bench_estimate_mitpush.json` and `.txt` and, in a full run, as a page
+of the documentation site, `docs/results/estimate_mitpush.md`. `--quick`: 2 trials,
+the same code; the page goes to `--out` (default a temporary directory).
+
+Targets (a full run exits 1 when it misses one), each against the baseline "the object
+does not move" (its u₀ is the middle of the edge), which an estimate of the motion
+must beat to be worth anything: the RMS over the trials of the final position error,
+of the final yaw error and of the u₀ error are each below the baseline's. The u₀ error
+over its Cramér–Rao bound is reported but not asserted: the bound is that of white
+noise, and the 14 Hz oscillation is not in the model, so no factor of the bound is
+promised (docs: Recordings, "Limits").
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import math
-import platform
 import sys
 import tempfile
 import time
 from pathlib import Path
 
-import jax
+import _pushjax_cli
+
+# The console script's XLA setting, before JAX starts (docs: "Compiling faster on CPU").
+_pushjax_cli.configure_xla()
+
+import jax  # noqa: E402
 
 jax.config.update("jax_enable_x64", True)
 
@@ -43,6 +60,10 @@ from pushjax._experiments._recorded_push import (  # noqa: E402
     prepare_recording,
     score_estimate,
 )
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _quick import Targets, add_quick, out_dir, page_dir  # noqa: E402
+from _results_page import code, cpu_model, table, write_page  # noqa: E402
 
 R = 0.475
 SQUARE = [[-4.5, -4.5], [4.5, -4.5], [4.5, 4.5], [-4.5, 4.5]]
@@ -109,12 +130,23 @@ def trial(seed: int, tmp: Path):
     return score, e, float(np.sqrt(cov[1, 1])), crlb_final, float(tr.u[k]), cost
 
 
+def _rms(x) -> float:
+    return float(np.sqrt(np.mean(np.asarray(x, float) ** 2)))
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--trials", type=int, default=10)
+    p.add_argument("--trials", type=int, help="recordings (default 10; 2 with --quick)")
+    p.add_argument("--out", help="output directory (default results/bench_estimate_mitpush)")
+    add_quick(p, "2 recordings")
     args = p.parse_args(argv)
-    print(f"# {platform.processor() or platform.machine()}, {jax.device_count()} device(s), "
-          f"{jax.devices()[0].device_kind}")  # fmt: skip
+    if args.trials is None:
+        args.trials = 2 if args.quick else 10
+    out = out_dir(args, "results/bench_estimate_mitpush", "estimate_mitpush")
+    print(
+        f"{cpu_model()}, {jax.device_count()} device(s), {jax.devices()[0].device_kind}",
+        flush=True,
+    )
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
         for seed in range(args.trials):
@@ -134,28 +166,112 @@ def main(argv=None) -> int:
     yaw = np.array([r[0]["final_yaw_error_deg"] for r in rows])
     still = np.array([r[0]["baseline"]["final_position_error_cm"] for r in rows])
     still_yaw = np.array([r[0]["baseline"]["final_yaw_error_deg"] for r in rows])
-    print(f"trials                     {len(rows)}")
-    ratio = np.abs(u_err) / crlb
-    print(
-        f"u0 |error| / CRLB          median {np.median(ratio):.2f}; within 2 CRLB in "
-        f"{int(np.sum(ratio <= 2))}/{len(rows)}; RMSE {np.sqrt(np.mean(u_err**2)):.3g} cm, "
-        f"median CRLB {np.median(crlb):.3g} cm"
-    )
+    # u₀'s error as the score takes it (the true u₀ at the window's first pose sample),
+    # for the estimate and the baseline alike.
+    u0_score = np.array([r[0]["u0_error_cm"] for r in rows], float)
+    still_u0 = np.array([r[0]["baseline"]["u0_error_cm"] for r in rows], float)
     crlb_final = np.array([r[5] for r in rows])
-    print(
-        f"final position RMSE        {np.sqrt(np.mean(final**2)):.3g} cm, median |error| / "
-        f"CRLB {np.median(final / crlb_final):.2f} (median CRLB {np.median(crlb_final):.3g} cm; "
-        f"object does not move: {np.sqrt(np.mean(still**2)):.3g} cm)"
+    ratio = np.abs(u_err) / crlb
+    summary = {
+        "trials": len(rows),
+        "u0_rmse_cm": _rms(u_err),
+        "u0_median_error_over_crlb": float(np.median(ratio)),
+        "u0_within_2_crlb": int(np.sum(ratio <= 2)),
+        "u0_median_crlb_cm": float(np.median(crlb)),
+        "u0_score_rmse_cm": _rms(u0_score),
+        "u0_rmse_still_cm": _rms(still_u0),
+        "final_position_rmse_cm": _rms(final),
+        "final_position_median_error_over_crlb": float(np.median(final / crlb_final)),
+        "final_position_median_crlb_cm": float(np.median(crlb_final)),
+        "final_position_rmse_still_cm": _rms(still),
+        "final_yaw_rmse_deg": _rms(yaw),
+        "final_yaw_rmse_still_deg": _rms(still_yaw),
+        "median_cost_s": float(np.median([r[4] for r in rows])),
+    }
+    sm = summary
+    lines = [
+        f"trials                     {len(rows)}",
+        f"u0 |error| / CRLB          median {sm['u0_median_error_over_crlb']:.2f}; within 2 "
+        f"CRLB in {sm['u0_within_2_crlb']}/{len(rows)}; RMSE {sm['u0_rmse_cm']:.3g} cm, "
+        f"median CRLB {sm['u0_median_crlb_cm']:.3g} cm (middle of the edge: "
+        f"{sm['u0_rmse_still_cm']:.3g} cm)",
+        f"final position RMSE        {sm['final_position_rmse_cm']:.3g} cm, median |error| / "
+        f"CRLB {sm['final_position_median_error_over_crlb']:.2f} (median CRLB "
+        f"{sm['final_position_median_crlb_cm']:.3g} cm; object does not move: "
+        f"{sm['final_position_rmse_still_cm']:.3g} cm)",
+        f"final yaw RMSE             {sm['final_yaw_rmse_deg']:.3g} deg "
+        f"(object does not move: {sm['final_yaw_rmse_still_deg']:.3g} deg)",
+        f"cost per recording         {sm['median_cost_s']:.1f} s (median, "
+        "the first includes compiling)",
+    ]
+    goals = Targets(args.quick)
+    why = "an estimate of the motion must beat 'the object does not move'"
+    goals.check(
+        "final position",
+        sm["final_position_rmse_cm"] < sm["final_position_rmse_still_cm"],
+        f"RMSE {sm['final_position_rmse_cm']:.3g} cm < {sm['final_position_rmse_still_cm']:.3g}",
+        why,
     )
-    print(
-        f"final yaw RMSE             {np.sqrt(np.mean(yaw**2)):.3g} deg "
-        f"(object does not move: {np.sqrt(np.mean(still_yaw**2)):.3g} deg)"
+    goals.check(
+        "final yaw",
+        sm["final_yaw_rmse_deg"] < sm["final_yaw_rmse_still_deg"],
+        f"RMSE {sm['final_yaw_rmse_deg']:.3g}° < {sm['final_yaw_rmse_still_deg']:.3g}°",
+        why,
     )
-    print(
-        f"cost per recording         {np.median([r[4] for r in rows]):.1f} s (median, "
-        "the first includes compiling)"
+    goals.check(
+        "u0",
+        sm["u0_score_rmse_cm"] < sm["u0_rmse_still_cm"],
+        f"RMSE {sm['u0_score_rmse_cm']:.3g} cm < {sm['u0_rmse_still_cm']:.3g} (middle of "
+        "the edge), as scored",
+        "the contact must be located better than by the middle of the edge",
     )
-    return 0
+    goals.check(
+        "finite",
+        np.all(np.isfinite(u_err)) and np.all(np.isfinite(crlb)) and np.all(crlb > 0),
+        "u0 errors and bounds finite, bounds > 0",
+        "a failed fit or a singular information matrix is a bug",
+        quick=True,
+    )
+    lines += ["", goals.report()]
+    text = "\n".join(lines)
+    print(text)
+    per_trial = [
+        {
+            "seed": k,
+            "u0_true_cm": r[3],
+            "u0_hat_cm": float(r[1].params["u0"][0]),
+            "u0_crlb_cm": r[2],
+            "final_position_error_cm": r[0]["final_position_error_cm"],
+            "final_position_crlb_cm": r[5],
+            "final_position_error_still_cm": r[0]["baseline"]["final_position_error_cm"],
+            "final_yaw_error_deg": r[0]["final_yaw_error_deg"],
+            "final_yaw_error_still_deg": r[0]["baseline"]["final_yaw_error_deg"],
+            "cost_s": r[4],
+        }
+        for k, r in enumerate(rows)
+    ]
+    doc = {"summary": summary, "trials": per_trial, "targets": goals.rows()}
+    (out / "bench_estimate_mitpush.json").write_text(json.dumps(doc, indent=2, default=float))
+    (out / "bench_estimate_mitpush.txt").write_text(text + "\n")
+    print(f"wrote {out}/bench_estimate_mitpush.json and .txt")
+    header = list(per_trial[0]) if per_trial else ["seed"]
+    write_page(
+        "estimate_mitpush",
+        "pushjax estimate on synthetic MIT Push recordings",
+        [
+            ("Per recording", table(header, [list(t.values()) for t in per_trial])),
+            ("Targets", table(["target", "measured", "met", "why"], goals.rows())),
+            ("Report", code(text)),
+        ],
+        summary=f"{len(rows)} synthetic MIT Push files of the 9 cm steel square (rect1) "
+        "pushed at 10 cm/s, with unknown support friction and force bias, a 14 Hz force "
+        "oscillation of 20% and noise of about 5° in the force direction; each estimated "
+        "by `estimate_recording` (u₀, s₀, μ, bias; Huber loss) and scored against the "
+        "simulated truth, beside the Cramér–Rao bound of white noise and the baseline "
+        "'the object does not move'.",
+        directory=page_dir(args, out),
+    )
+    return goals.exit_code()
 
 
 if __name__ == "__main__":

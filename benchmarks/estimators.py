@@ -2,6 +2,7 @@
 
     python benchmarks/estimators.py [--trials 30] [--noises 0.1,0.25,0.5,1,2]
         [--estimators mle,ekf,gho,newton] [--edge-trials 4] [--out results/bench_estimators]
+        [--quick]
 
 On Table 1's trials (`pushjax.table1`: the same seeds, plant records and readings for
 every estimator; the GHO with its damped inverse), at each sensor noise σ (degrees,
@@ -14,8 +15,7 @@ every estimator; the GHO with its damped inverse), at each sensor noise σ (degr
 - the coverage of the 95% intervals, for estimators that give them;
 - the cost per trial (wall time of the noise levels after the first, which compiles).
 
-Then the targets of issue 10 at 0.5° (mle: ≥ 29 of 30 valid plants converged in every
-row; RMSE ≤ 1.25 × CRLB; coverage 90–98%), the real-time factor of one on-line MLE run
+Then the MLE's targets at 0.5° (below), the real-time factor of one on-line MLE run
 (1.5 s of data at 2000 Hz, divided by its compute time) with `online="refit"` and
 `"linearised"` (run under `taskset -c 0` for one core), and the unknown
 edge: a confusion matrix of `pushjax.mle_edge_bank` over random trials on every
@@ -26,6 +26,28 @@ trials where it was confident (chosen edge's posterior ≥ 0.9). A plot of
 RMSE against noise with the bound is written to `DIR/rmse_vs_noise.png`; the numbers
 to `DIR/bench_estimators.json` and `.txt` and the documentation page
 `docs/results/estimators.md`.
+
+Targets, asserted in a full run (exit code 1 when one is missed), for the MLE at 0.5°
+in every Table 1 row, over the trials whose plant stayed valid (n of them):
+
+- converged: at least ⌈29 n / 30⌉ (issue 10: "29 of 30");
+- RMSE of û at 1.5 s ≤ 1.25 × the RMS of the trials' Cramér–Rao bounds (issue 10);
+- coverage of the 95% intervals: the count of covering trials inside the two-sided
+  acceptance region of Binomial(n, 0.95) at level 1% / (rows checked) (`_quick`).
+  This replaces issue 10's "90–98%", which at n = 30 fails 30 of 30 (21% likely for
+  exact intervals) and passes only 27–29.
+
+And for the edge bank: among the trials where it is confident (chosen edge's posterior
+≥ 0.9), the count it got right is at least the 1% lower point of Binomial(m, 0.9): a
+posterior of 0.9 or more promises at least 90% right. The EKF, GHO and Newton rows are
+reported beside the bound, not asserted (the EKF's intervals are known to be too narrow
+in frictionless contact; docs: Observers and estimators).
+
+`--quick`: 2 trials per row at 0.5° only, in the frictionless rows, the MLE only
+(`--estimators`, `--contacts` to change), the real-time factor of the linearised
+on-line MLE on 0.2 s of data once, the edge bank with one 0.5 s push on one true edge;
+outputs and the page to `--out` (default a temporary directory); the targets are
+computed and printed, not asserted. The MLE's programs take most of its time, compiling.
 """
 
 from __future__ import annotations
@@ -52,6 +74,15 @@ import numpy as np  # noqa: E402
 import pushjax  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).parent))
+from _quick import (  # noqa: E402
+    ALPHA,
+    Targets,
+    add_quick,
+    binomial_lower,
+    binomial_region,
+    out_dir,
+    page_dir,
+)
 from _results_page import code, cpu_model, table, write_page  # noqa: E402
 
 #: The edge bank is "confident" when its chosen edge has at least this posterior.
@@ -102,9 +133,10 @@ def run_noise_levels(args, estimators):
                 inverses=("damped",),
                 sensor=sensor,
                 progress=progress,
+                contacts=tuple(args.contacts),
             )
             wall = time.perf_counter() - start
-            timing.setdefault(name, []).append((k, wall, 6 * args.trials))
+            timing.setdefault(name, []).append((k, wall, len(records) * args.trials))
             for rec in records:
                 i = next(
                     j
@@ -148,39 +180,80 @@ def run_noise_levels(args, estimators):
     return rows, cost
 
 
-def targets(rows):
-    """Issue 10's targets for the MLE at 0.5°."""
+def targets(rows, goals: Targets):
+    """The MLE's targets at 0.5° (module docs), each row's checked into `goals`; the
+    rows of the page's targets table."""
+    mle = [r for r in rows if r["estimator"] == "mle" and r["noise"] == 0.5]
+    alpha = ALPHA / max(len(mle), 1)  # every row at once: 1% in all
     out = []
-    for r in rows:
-        if r["estimator"] != "mle" or r["noise"] != 0.5:
-            continue
+    for r in mle:
+        name = f"{r['contact']} a_F={r['a_F']:g} λ={r['lambda']:g}"
+        n = r["plant_valid"]
         # "At least 29 of 30 of the trials where the plant stays valid", as a fraction.
-        need = math.ceil(r["plant_valid"] * 29 / 30)
+        need = math.ceil(n * 29 / 30)
+        converged_ok = goals.check(
+            f"mle converged, {name}",
+            r["converged_valid"] >= need,
+            f"{r['converged_valid']}/{n} (need {need})",
+            "issue 10: 29 of 30 valid plants converged",
+        )
+        ratio = r["rmse_over_crlb"]
+        rmse_ok = goals.check(
+            f"mle RMSE, {name}",
+            ratio is not None and ratio <= 1.25,
+            "rmse/crlb " + ("-" if ratio is None else f"{ratio:.3f}") + " <= 1.25",
+            "issue 10: within 25% of the Cramér–Rao bound",
+        )
+        covered = None if r["coverage"] is None else round(r["coverage"] * n)
+        lo, hi = binomial_region(n, 0.95, alpha)
+        coverage_ok = goals.check(
+            f"mle coverage, {name}",
+            covered is not None and lo <= covered <= hi,
+            f"{covered}/{n} in [{lo}, {hi}]",
+            f"95% intervals: Binomial({n}, 0.95), two-sided, level {alpha:.2g}",
+        )
         out.append(
             {
-                "row": f"{r['contact']} a_F={r['a_F']:g} λ={r['lambda']:g}",
-                "converged/valid": f"{r['converged_valid']}/{r['plant_valid']}",
-                "converged_ok": r["converged_valid"] >= need,
-                "rmse/crlb": r["rmse_over_crlb"],
-                "rmse_ok": r["rmse_over_crlb"] is not None and r["rmse_over_crlb"] <= 1.25,
+                "row": name,
+                "converged/valid": f"{r['converged_valid']}/{n}",
+                "converged_ok": converged_ok,
+                "rmse/crlb": ratio,
+                "rmse_ok": rmse_ok,
                 "rms_z": r["rms_z"],
                 "coverage": r["coverage"],
-                "coverage_ok": r["coverage"] is not None and 0.90 <= r["coverage"] <= 0.98,
+                "coverage_region": f"{lo}-{hi} of {n}",
+                "coverage_ok": coverage_ok,
             }
         )
     return out
 
 
-def real_time_factor(noise: float = 0.5, online: str = "refit", repeats: int = 3):
-    """Data time over compute time of one on-line MLE run (1.5 s at 2000 Hz), the best
-    of `repeats` runs after compiling, with `MLEEstimator(online=online)`. Run under
-    `taskset -c 0` for one core; `cores` says how many this process may use."""
+def edge_targets(edges, goals: Targets):
+    """The edge bank's target (module docs) into `goals`."""
+    confident = [t for t in edges["trials"] if t["p_chosen"] >= CONFIDENT]
+    right = sum(t["chosen"] == t["edge"] for t in confident)
+    need = binomial_lower(len(confident), CONFIDENT)
+    goals.check(
+        "edge bank, confident picks",
+        right >= need,
+        f"{right}/{len(confident)} right (need {need})",
+        f"a posterior >= {CONFIDENT} promises >= {CONFIDENT:.0%} right: Binomial lower "
+        f"1% point",
+    )
+
+
+def real_time_factor(
+    noise: float = 0.5, online: str = "refit", repeats: int = 3, duration: float = 1.5
+):
+    """Data time over compute time of one on-line MLE run (`duration` s at 2000 Hz), the
+    best of `repeats` runs after compiling, with `MLEEstimator(online=online)`. Run
+    under `taskset -c 0` for one core; `cores` says how many this process may use."""
     system = pushjax.table1_system("frictionless")
     push = pushjax.Push([0.0, 5.0], [[0.5, 0.0, 10.0]])
     x0 = pushjax.initial_state(system, push, contact=1.0, normal_angle=math.pi / 2)
     sensor = pushjax.AngleSensor(noise=noise)
-    times = pushjax.sample_times(sensor, 1.5)
-    traj = pushjax.simulate(system, push, x0, 1.5, num_samples=times.shape[0])
+    times = pushjax.sample_times(sensor, duration)
+    traj = pushjax.simulate(system, push, x0, duration, num_samples=times.shape[0])
     s = pushjax.measure_angles(sensor, 1.0, traj.s, jax.random.PRNGKey(0))
     data = pushjax.MLEData(times, s, traj.valid)
     est = pushjax.MLEEstimator(system, push, noise=noise, online=online)
@@ -197,19 +270,26 @@ def real_time_factor(noise: float = 0.5, online: str = "refit", repeats: int = 3
     return {
         "online": online,
         "cores": len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else None,
-        "data_s": 1.5,
+        "data_s": duration,
         "compile_s": compile_s,
         "run_s": run_s,
         "runs_s": times_s,
-        "real_time_factor": 1.5 / run_s,
+        "real_time_factor": duration / run_s,
         "model_solves": int(out.num_steps),
         "final_error_u": float(abs(out.states[-1, 1] - traj.u[-1])),
         "final_std_u": float(out.std[-1, 1]),
     }
 
 
-def edge_confusion(trials_per_edge: int, duration: float = 1.5, noise: float = 0.5, seed: int = 1):
-    """Confusion matrix of the edge bank over random pushes on every pushable edge.
+def edge_confusion(
+    trials_per_edge: int,
+    duration: float = 1.5,
+    noise: float = 0.5,
+    seed: int = 1,
+    max_edges: int | None = None,
+):
+    """Confusion matrix of the edge bank over random pushes on every pushable edge (the
+    first `max_edges` of them, if given, as true edges; the bank weighs them all).
 
     Trials are Table 1's frictionless a_F = 10 draws (u₀ uniform on the edge), pushed
     for `duration` s; those whose plant leaves the model are skipped. Besides the
@@ -229,7 +309,7 @@ def edge_confusion(trials_per_edge: int, duration: float = 1.5, noise: float = 0
 
     skipped = 0
     trials_out = []
-    for a, e in enumerate(edges):
+    for a, e in enumerate(edges[:max_edges]):
         system = pushjax.PushSystem(
             base.polygon, edge=e, finger_radius=1.0, support_mu=0.3, contact_mu=0.0
         )
@@ -271,6 +351,7 @@ def edge_confusion(trials_per_edge: int, duration: float = 1.5, noise: float = 0
             float(np.mean([t["chosen"] == t["edge"] for t in confident])) if confident else None
         ),
         "wrong": [t for t in trials_out if t["chosen"] != t["edge"]],
+        "trials": trials_out,
         "skipped_invalid_plants": skipped,
     }
 
@@ -314,18 +395,27 @@ def plot(rows, path: Path):
 
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--trials", type=int, default=30, help="trials per row")
-    p.add_argument("--noises", default="0.1,0.25,0.5,1,2", help="sensor noise levels, degrees")
-    p.add_argument("--estimators", default="mle,ekf,gho,newton")
-    p.add_argument("--edge-trials", type=int, default=4, help="edge-bank trials per edge")
-    p.add_argument("--edge-duration", type=float, default=1.5, help="edge-bank push duration, s")
+    p.add_argument("--trials", type=int, help="trials per row (default 30; quick 2)")
+    p.add_argument("--noises", help="sensor noise levels, degrees (default 0.1,0.25,0.5,1,2)")
+    p.add_argument("--estimators", help="default mle,ekf,gho,newton; quick mle,gho")
+    p.add_argument("--edge-trials", type=int, help="edge-bank trials per edge (4; quick 1)")
+    p.add_argument("--edge-duration", type=float, help="edge-bank push duration, s (1.5)")
+    p.add_argument("--contacts", help="Table 1's contact types (default both; quick frictionless)")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--out", default="results/bench_estimators")
+    p.add_argument("--out", help="output directory (default results/bench_estimators)")
+    add_quick(p, "2 frictionless trials per row at 0.5°, the MLE, short real-time and edge runs")
     args = p.parse_args(argv)
+    full = {"trials": 30, "noises": "0.1,0.25,0.5,1,2", "estimators": "mle,ekf,gho,newton"}
+    full.update(edge_trials=4, edge_duration=1.5, contacts="frictionless,rolling")
+    quick = {"trials": 2, "noises": "0.5", "estimators": "mle"}
+    quick.update(edge_trials=1, edge_duration=0.5, contacts="frictionless")
+    for key, value in (quick if args.quick else full).items():
+        if getattr(args, key) is None:
+            setattr(args, key, value)
     args.noises = [float(x) for x in args.noises.split(",")]
+    args.contacts = [c for c in args.contacts.split(",") if c]
     estimators = [e for e in args.estimators.split(",") if e]
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+    out = out_dir(args, "results/bench_estimators", "estimators")
     print(
         f"{cpu_model()}, {os.cpu_count()} cores; devices: {len(jax.devices())} x "
         f"{jax.devices()[0].device_kind} ({jax.default_backend()})",
@@ -333,13 +423,30 @@ def main(argv=None):
     )
 
     rows, cost = run_noise_levels(args, estimators)
-    goals = targets(rows)
+    checks = Targets(args.quick)
+    goals = targets(rows, checks)
+    # Quick: the linearised on-line MLE only (Table 1's MLE runs the refit already).
+    timing = {"repeats": 1, "duration": 0.2} if args.quick else {}
+    modes = ("linearised",) if args.quick else ("refit", "linearised")
     rtf = (
-        [real_time_factor(online=mode) for mode in ("refit", "linearised")]
+        [real_time_factor(online=mode, **timing) for mode in modes]
         if "mle" in estimators
         else None
     )
-    edges = edge_confusion(args.edge_trials, args.edge_duration) if args.edge_trials > 0 else None
+    edges = (
+        edge_confusion(args.edge_trials, args.edge_duration, max_edges=1 if args.quick else None)
+        if args.edge_trials > 0
+        else None
+    )
+    if edges:
+        edge_targets(edges, checks)
+    checks.check(
+        "finite",
+        all(r["rmse_u"] is None or math.isfinite(r["rmse_u"]) for r in rows),
+        "every RMSE finite",
+        "a NaN would be a failure the trial outcomes did not report",
+        quick=True,
+    )
 
     header = [
         "σ°",
@@ -383,10 +490,14 @@ def main(argv=None):
     for r in rtf or []:
         lines.append(f"real-time factor (online={r['online']}): " + json.dumps(r))
     if edges:
-        lines.append("edge bank: " + json.dumps(edges))
+        lines.append(
+            "edge bank: " + json.dumps({k: v for k, v in edges.items() if k != "trials"})
+        )
+    lines += ["", checks.report()]
     text = "\n".join(lines)
     print(text)
     doc = {"rows": rows, "cost": cost, "targets": goals, "real_time": rtf, "edges": edges}
+    doc["checks"] = checks.rows()
     (out / "bench_estimators.json").write_text(json.dumps(doc, indent=2))
     (out / "bench_estimators.txt").write_text(text + "\n")
     figure = plot(rows, out / "rmse_vs_noise.png")
@@ -397,6 +508,7 @@ def main(argv=None):
             "Targets at 0.5° (mle)",
             table(list(goals[0]) if goals else ["-"], [list(g.values()) for g in goals]),
         ),
+        ("Every target", table(["target", "measured", "met", "why"], checks.rows())),
         ("Report", code(text)),
     ]
     write_page(
@@ -405,8 +517,9 @@ def main(argv=None):
         sections,
         summary=f"Table 1's trials ({args.trials} per row, seed {args.seed}) with the "
         "contact-angle sensor at 2000 Hz; every estimator on the same readings.",
+        directory=page_dir(args, out),
     )
-    return 0
+    return checks.exit_code()
 
 
 if __name__ == "__main__":

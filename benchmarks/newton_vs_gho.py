@@ -2,7 +2,7 @@
 
     python benchmarks/newton_vs_gho.py [--trials 30] [--rows 0,1,2,3,4,5] [--noise 0.5]
         [--offset 0] [--window 0.1] [--stride 0.02] [--sensors exact,noisy]
-        [--inverse plain] [--skip-gho] [--out results/bench_newton]
+        [--inverse plain] [--skip-gho] [--out results/bench_newton] [--quick]
 
 For every selected row of the paper's Table 1, the same random trials as
 `pushjax.table1` builds them (u₀ and û₀ on the edge, ω̂₀ = 0, the same PRNG keys), run
@@ -23,6 +23,15 @@ times per trial, compile included, are printed as the ratio Newton / GHO. The ta
 written to `DIR/bench_newton.json` and `.txt`, and as a page of the documentation site,
 `docs/results/newton_vs_gho.md`. The load average is recorded: timings on a shared
 machine are upper bounds.
+
+Target (a full run exits 1 when it misses it): with the exact sensor, the Newton
+estimator (`newton`) converges in every trial whose plant stays valid, in every row
+(docs: Observers and estimators, "On exact data the Newton estimator converges
+wherever the plant stays valid"). Nothing is asserted of the noisy runs or of the GHO
+(Table 1's counts are `benchmarks/table1.py`'s).
+
+`--quick`: 2 trials of row 0 (frictionless), the exact sensor only; outputs and the
+page to `--out` (default a temporary directory); the target is computed, not asserted.
 """
 
 from __future__ import annotations
@@ -34,7 +43,12 @@ import sys
 import time
 from pathlib import Path
 
-import jax
+import _pushjax_cli
+
+# The console script's XLA setting, before JAX starts (docs: "Compiling faster on CPU").
+_pushjax_cli.configure_xla()
+
+import jax  # noqa: E402
 
 jax.config.update("jax_num_cpu_devices", os.cpu_count() or 1)
 
@@ -47,6 +61,7 @@ import pushjax  # noqa: E402
 from pushjax._experiments._newton_trial import _trial  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _quick import Targets, add_quick, out_dir, page_dir  # noqa: E402
 from _results_page import table, write_page  # noqa: E402
 
 
@@ -106,6 +121,8 @@ def _summary(result, details, trials):
     completed = outcome <= pushjax.TrialOutcome.DIVERGED
     rms = np.asarray(result.rms_error)[completed]
     summary["rms_all"] = float(np.sqrt(np.mean(rms**2))) if rms.size else None
+    plant = np.asarray(result.plant_valid, bool)
+    summary["converged_valid"] = int(np.sum(np.asarray(result.converged, bool) & plant))
     if details is not None:
         err = np.abs(np.asarray(details.pose.u) - np.asarray(trials.state0[:, 1]))
         summary["pose_error_median"] = float(np.median(err))
@@ -156,20 +173,25 @@ def _table(report):
 
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--trials", type=int, default=30, help="trials per row (default 30)")
-    p.add_argument("--rows", default="0,1,2,3,4,5", help="Table 1 rows (indices)")
+    p.add_argument("--trials", type=int, help="trials per row (default 30; quick 2)")
+    p.add_argument("--rows", help="Table 1 rows (indices; default 0,1,2,3,4,5; quick 0)")
     p.add_argument("--noise", type=float, default=0.5, help="sensor noise, degrees")
     p.add_argument("--offset", type=float, default=0.0, help="sensor offset, degrees")
     p.add_argument("--stride", type=float, default=0.02, help="Newton stride, s")
     p.add_argument("--window", type=float, default=0.1, help="Newton window, s")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--skip-gho", action="store_true", help="run the Newton side only")
-    p.add_argument("--sensors", default="exact,noisy", help="exact and/or noisy")
+    p.add_argument("--sensors", help="exact and/or noisy (default exact,noisy; quick exact)")
     p.add_argument("--inverse", default="plain", help="the GHO inverse: plain or damped")
-    p.add_argument("--out", default="results/bench_newton")
+    p.add_argument("--out", help="output directory (default results/bench_newton)")
+    add_quick(p, "2 trials of row 0, exact sensor")
     args = p.parse_args(argv)
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+    full = {"trials": 30, "rows": "0,1,2,3,4,5", "sensors": "exact,noisy"}
+    quick = {"trials": 2, "rows": "0", "sensors": "exact"}
+    for key, value in (quick if args.quick else full).items():
+        if getattr(args, key) is None:
+            setattr(args, key, value)
+    out = out_dir(args, "results/bench_newton", "newton_vs_gho")
     rows = [int(i) for i in args.rows.split(",")]
     report = {
         "devices": [str(d) for d in jax.devices()],
@@ -216,16 +238,26 @@ def main(argv=None):
                 ratio = 0.5 * walls[f"{prefix} newton"] / walls[f"{prefix} gho"]
                 walls[f"ratio {contact} {sensor_name} newton/gho per trial"] = ratio
     report["load_average_end"] = os.getloadavg()
-    text = _table(report)
+    goals = Targets(args.quick)
+    for r in report["rows"]:
+        if r["sensor"] == "exact" and r["estimator"] == "newton":
+            goals.check(
+                f"newton on exact data, row {r['row']}",
+                r["converged_valid"] >= r["plant_valid"],
+                f"converged in {r['converged_valid']} of {r['plant_valid']} valid plants",
+                "docs: on exact data it converges wherever the plant stays valid",
+            )
+    report["targets"] = goals.rows()
+    text = _table(report) + "\n\n" + goals.report()
     print(text)
     (out / "bench_newton.json").write_text(json.dumps(report, indent=2, default=str))
     (out / "bench_newton.txt").write_text(text + "\n")
     print(f"wrote {out}/bench_newton.json and .txt")
-    _write_results_page(report, args)
-    return 0
+    _write_results_page(report, args, page_dir(args, out))
+    return goals.exit_code()
 
 
-def _write_results_page(report, args):
+def _write_results_page(report, args, directory=None):
     header = [
         "row",
         "contact",
@@ -269,12 +301,17 @@ def _write_results_page(report, args):
     write_page(
         "newton_vs_gho",
         "Newton estimator against the GHO observer",
-        [("Per row and estimator", table(header, rows)), ("Wall time", walls)],
+        [
+            ("Per row and estimator", table(header, rows)),
+            ("Wall time", walls),
+            ("Targets", table(["target", "measured", "met", "why"], report["targets"])),
+        ],
         summary=f"{args.trials} trials per Table 1 row (rows {args.rows}), exact and with "
         f"the contact-angle sensor ({args.noise}° noise, {args.offset}° offset, 2000 Hz). "
         "`gho`: the GHO observer; `newton`: the Newton estimator with the initial-pose "
         "solve; `zimmer`: the moving window alone, started from the GHO's û₀. Wall times "
         "include compilation; the ratio rows are Newton / GHO per trial.",
+        directory=directory,
     )
 
 

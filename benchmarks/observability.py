@@ -21,7 +21,13 @@ matrix difference, the largest difference of normalised singular values, and ran
 agreement. Results go to `--out` (default `benchmarks/results/observability.txt`) and to
 a page of the documentation site, `docs/results/observability.md`.
 
-Run: `python benchmarks/observability.py` (or `--states 10000` for a quick run).
+Checks (exit code 1 when one fails, in quick runs too): the ranks agree at every
+state, and the matrices agree to 1e-8 relative to 1 + |entry| (both are float64
+evaluations of the same closed form; the differences seen are round-off).
+
+Run: `python benchmarks/observability.py` (or `--states 10000` for a shorter run);
+`--quick`: 200 states in two chunks at order 2, outputs (the report and the page) to
+`--out` (a directory; default a temporary one).
 """
 
 from __future__ import annotations
@@ -33,16 +39,25 @@ import sys
 import time
 from pathlib import Path
 
-import jax
-import jax.numpy as jnp
-import numpy as np
-import sympy as sp
+import _pushjax_cli
 
-import pushjax
-from pushjax import PAPER_HEPTAGON
+# The console script's XLA setting, before JAX starts (docs: "Compiling faster on CPU").
+_pushjax_cli.configure_xla()
+
+import jax  # noqa: E402
+import jax.numpy as jnp  # noqa: E402
+import numpy as np  # noqa: E402
+import sympy as sp  # noqa: E402
+
+import pushjax  # noqa: E402
+from pushjax import PAPER_HEPTAGON  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _quick import Targets, add_quick  # noqa: E402
 from _results_page import table, write_page  # noqa: E402
+
+#: The largest matrix difference relative to 1 + |entry| the check accepts.
+MATRIX_RTOL = 1e-8
 
 
 def sympy_reference(r, d, rho, order):
@@ -90,13 +105,28 @@ def numpy_rank(matrix, row_scales, col_scales):
     return np.sum(sv > rtol * sv[:, :1], axis=1), sv / sv[:, :1]
 
 
-def main():
+def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument("--states", type=int, default=100_000)
-    parser.add_argument("--chunk", type=int, default=10_000)
-    parser.add_argument("--order", type=int, default=3)
-    parser.add_argument("--out", default="benchmarks/results/observability.txt")
-    args = parser.parse_args()
+    parser.add_argument("--states", type=int, help="default 100000; quick 200")
+    parser.add_argument("--chunk", type=int, help="default 10000; quick 100")
+    parser.add_argument("--order", type=int, help="default 3; quick 2")
+    parser.add_argument(
+        "--out", help="report file (default benchmarks/results/observability.txt) or directory"
+    )
+    add_quick(parser, "200 states, order 2")
+    args = parser.parse_args(argv)
+    defaults = {"states": 200, "chunk": 100, "order": 2} if args.quick else {}
+    defaults = {"states": 100_000, "chunk": 10_000, "order": 3, **defaults}
+    for key, value in defaults.items():
+        if getattr(args, key) is None:
+            setattr(args, key, value)
+    if args.out is None and args.quick:
+        import tempfile
+
+        args.out = tempfile.mkdtemp(prefix="pushjax-quick-observability-")
+    out = Path(args.out or "benchmarks/results/observability.txt")
+    if out.is_dir() or not out.suffix:
+        out = out / "observability.txt"
 
     system = pushjax.PushSystem(PAPER_HEPTAGON, edge=0, finger_radius=1.0, support_mu=0.0)
     model = pushjax.frictionless_contact_system(system)
@@ -173,9 +203,24 @@ def main():
         f"ranks agree on {rank_agree} of {n} states; pushjax ranks: "
         + ", ".join(f"{k}: {c}" for k, c in enumerate(np.bincount(ranks)) if c),
     ]
+    goals = Targets(args.quick)
+    goals.check(
+        "ranks agree",
+        rank_agree == n,
+        f"{rank_agree} of {n}",
+        "same matrix, same scaling and tolerance rule",
+        quick=True,
+    )
+    goals.check(
+        "matrices agree",
+        rel_diff <= MATRIX_RTOL,
+        f"{rel_diff:.3g} <= {MATRIX_RTOL:g}",
+        "two float64 evaluations of the same closed form differ by round-off",
+        quick=True,
+    )
+    lines += ["", goals.report()]
     text = "\n".join(lines)
     print(text)
-    out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(text + "\n")
     print(f"-> {out}")
@@ -217,8 +262,10 @@ def main():
         f"heptagon: the codistribution of all words of length ≤ {args.order} "
         f"({shape[0]} × {shape[1]}) and its scaled rank at {n} random states, in chunks of "
         f"{chunk}; sympy {sp.__version__} lambdified (numpy, CSE) as the reference.",
+        directory=out.parent if args.quick else None,
     )
+    return goals.exit_code()
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(main())

@@ -1,7 +1,7 @@
 """Benchmark: the seeded search for Table 1's polygon, and its counts beside PAPER_HEPTAGON's.
 
     python benchmarks/polygon_search.py [--seed 0] [--candidates 400] [--survey 16]
-        [--tighter 1e-9] [--skip-tolerance-check] [--out DIR]
+        [--tighter 1e-9] [--skip-tolerance-check] [--out DIR] [--quick]
 
 Measures, in one run:
 
@@ -18,6 +18,13 @@ Measures, in one run:
 
 Results go to `--out` (default `results/bench_polygon_search`) as `.txt` and `.json`,
 and to a page of the documentation site, `docs/results/polygon_search.md`.
+
+Checks (exit code 1 when one fails): the search's counts agree with the per-trial
+path's (in quick runs too), and, in a full run, the search chooses `TABLE1_HEPTAGON`.
+
+`--quick`: 2 trials per row, a candidate qualifies with 1 valid plant in every row,
+chunks of 2 candidates, 20 candidates drawn, 2 surveyed, no tolerance check; outputs
+and the page to `--out` (default a temporary directory).
 """
 
 from __future__ import annotations
@@ -29,13 +36,19 @@ import sys
 import time
 from pathlib import Path
 
-import jax
-import numpy as np
+import _pushjax_cli
 
-import pushjax
-from pushjax import PAPER_HEPTAGON, PAPER_TABLE1, TABLE1_HEPTAGON, PlantOutcome
+# The console script's XLA setting, before JAX starts (docs: "Compiling faster on CPU").
+_pushjax_cli.configure_xla()
+
+import jax  # noqa: E402
+import numpy as np  # noqa: E402
+
+import pushjax  # noqa: E402
+from pushjax import PAPER_HEPTAGON, PAPER_TABLE1, TABLE1_HEPTAGON, PlantOutcome  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _quick import Targets, add_quick, out_dir, page_dir  # noqa: E402
 from _results_page import code, table, write_page  # noqa: E402
 
 ROWS = [f"{r.contact} a_F={r.a_F:g} λ={r.lam:g}" for r in PAPER_TABLE1]
@@ -75,15 +88,23 @@ def shape(vertices) -> dict:
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--seed", type=int, default=0, help="the search's seed")
-    p.add_argument("--candidates", type=int, default=400, help="random 7-gons drawn at most")
-    p.add_argument("--survey", type=int, default=16, help="accepted candidates surveyed")
+    p.add_argument("--candidates", type=int, help="random 7-gons drawn at most (400; quick 20)")
+    p.add_argument("--survey", type=int, help="accepted candidates surveyed (16; quick 2)")
     p.add_argument("--tighter", type=float, default=1e-9, help="rtol = atol of the check")
     p.add_argument("--skip-tolerance-check", action="store_true")
-    p.add_argument("--out", default="results/bench_polygon_search")
+    p.add_argument("--out", help="output directory (default results/bench_polygon_search)")
+    add_quick(p, "2 trials per row, 20 candidates")
     args = p.parse_args(argv)
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    report: dict = {"seed": args.seed, "candidates": args.candidates}
+    if args.candidates is None:
+        args.candidates = 20 if args.quick else 400
+    if args.survey is None:
+        args.survey = 2 if args.quick else 16
+    # The search's criteria: Table 1's (28 of 30 in every row), or tiny ones (quick).
+    num_trials, min_valid, chunk = (2, 1, 2) if args.quick else (30, 28, 8)
+    if args.quick:
+        args.skip_tolerance_check = True
+    out = out_dir(args, "results/bench_polygon_search", "polygon_search")
+    report: dict = {"seed": args.seed, "candidates": args.candidates, "num_trials": num_trials}
     lines = []
 
     def say(text=""):
@@ -91,7 +112,9 @@ def main(argv=None):
         lines.append(text)
 
     start = time.perf_counter()
-    found = pushjax.search_table1_polygon(args.seed, args.candidates)
+    found = pushjax.search_table1_polygon(
+        args.seed, args.candidates, min_valid=min_valid, num_trials=num_trials, chunk=chunk
+    )
     search_s = time.perf_counter() - start
     if found.vertices is None:
         say(f"no candidate of {args.candidates} qualified ({search_s:.0f} s)")
@@ -115,10 +138,12 @@ def main(argv=None):
 
     polygons = {"chosen": found.vertices, "PAPER_HEPTAGON": np.asarray(PAPER_HEPTAGON, float)}
     start = time.perf_counter()
-    searched = pushjax.table1_plant_counts(list(polygons.values()), chunk=2)
+    searched = pushjax.table1_plant_counts(
+        list(polygons.values()), chunk=2, num_trials=num_trials
+    )
     searched_s = time.perf_counter() - start
     start = time.perf_counter()
-    reference = [per_trial_counts(v) for v in polygons.values()]
+    reference = [per_trial_counts(v, num_trials=num_trials) for v in polygons.values()]
     reference_s = time.perf_counter() - start
     tighter = None
     if not args.skip_tolerance_check:
@@ -151,7 +176,7 @@ def main(argv=None):
             row.append(int(tighter[1, i]))
         rows.append(row)
     say()
-    say("plant valid to 1.5 s, of 30 trials per row (Table 1's trials, seed 0):")
+    say(f"plant valid to 1.5 s, of {num_trials} trials per row (Table 1's trials, seed 0):")
     say("  " + " | ".join(header))
     for row in rows:
         say("  " + " | ".join(str(x) for x in row))
@@ -173,13 +198,16 @@ def main(argv=None):
     todo = [int(k) for k in idx if int(k) not in known]
     start = time.perf_counter()
     if todo:
-        known.update(zip(todo, pushjax.table1_plant_counts([vertices[k] for k in todo])))
+        counted = pushjax.table1_plant_counts(
+            [vertices[k] for k in todo], num_trials=num_trials, chunk=chunk
+        )
+        known.update(zip(todo, counted))
     survey_s = time.perf_counter() - start
     survey_rows = []
     for k in idx:
         counts = known[int(k)]
         s = shape(vertices[k])
-        ok = bool(np.all(counts >= 28))
+        ok = bool(np.all(counts >= min_valid))
         survey_rows.append(
             [int(k), *map(int, counts), "yes" if ok else "no"]
             + [s["edge0_cm"], s["area_cm2"], s["rho_cm"]]
@@ -194,7 +222,7 @@ def main(argv=None):
     say()
     say(
         f"survey: {int(accepted.sum())} of {accepted.size} drawn are accepted (convex); "
-        f"of the first {len(idx)} accepted, {qualified} qualify (>= 28 in every row); "
+        f"of the first {len(idx)} accepted, {qualified} qualify (>= {min_valid} in every row); "
         f"{survey_s:.0f} s"
     )
     survey_header = ["index", *[f"row {i}" for i in range(6)], "qualifies"]
@@ -203,6 +231,23 @@ def main(argv=None):
     for row in survey_rows:
         say("  " + " | ".join(f"{x:.2f}" if isinstance(x, float) else str(x) for x in row))
 
+    goals = Targets(args.quick)
+    goals.check(
+        "counts agree",
+        agree,
+        "search code and per-trial path " + ("agree" if agree else "DIFFER"),
+        "the vmapped search must count what the per-trial path counts",
+        quick=True,
+    )
+    goals.check(
+        "TABLE1_HEPTAGON",
+        same,
+        f"candidate {found.index} " + ("is" if same else "is NOT") + " TABLE1_HEPTAGON",
+        "the seeded search must reproduce the polygon the package ships (seed 0)",
+    )
+    say()
+    for line in goals.report().splitlines():
+        say(line)
     text = "\n".join(lines)
     (out / "bench_polygon_search.txt").write_text(text + "\n")
     (out / "bench_polygon_search.json").write_text(json.dumps(report, indent=2, default=float))
@@ -215,7 +260,8 @@ def main(argv=None):
             (
                 "Survey of the first accepted candidates",
                 "Rows 0-5 are PAPER_TABLE1's rows; a candidate qualifies with at least "
-                "28 of 30 in every row.\n\n" + table(survey_header, survey_rows),
+                f"{min_valid} of {num_trials} in every row.\n\n"
+                + table(survey_header, survey_rows),
             ),
             ("Report", code(text)),
         ],
@@ -225,8 +271,9 @@ def main(argv=None):
             f"The search's vmapped counts and the per-trial path agree: "
             f"{'yes' if agree else 'no'}."
         ),
+        directory=page_dir(args, out),
     )
-    return 0 if same and agree else 1
+    return goals.exit_code()
 
 
 if __name__ == "__main__":

@@ -29,7 +29,13 @@ For each code, the loosest tolerance on a grid whose `u` error is below
 `--target-error` is used for timing.
 
 Run `python benchmarks/simulate.py` (full sizes 1, 100, 10 000) or `--quick` for a
-smoke run; `--profile` adds measurements of what bounds pushjax's speed.
+smoke run (N = 4 only, SciPy on 2 trials, the accuracy check on 1 trial over 3
+tolerances, one timed run each; outputs and the page to `--out`, default a temporary
+directory); `--profile` adds measurements of what bounds pushjax's speed.
+
+Check (exit code 1 when it fails, in quick runs too): at rtol = atol = 1e-12 pushjax
+agrees with the high-accuracy SciPy solve, |u - u_ref| <= `--target-error` and the
+same outcomes: the two codes integrate the same model.
 `--previous REV` (a git revision of this repository, e.g. `HEAD~1`) also times that
 version of pushjax in the same run, on the same trials at the same tolerance, and
 prints the ratios: its `pushjax/` is exported (`git archive`) to a temporary
@@ -69,6 +75,7 @@ import pushjax  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import _peak  # noqa: E402
+from _quick import Targets, add_quick, page_dir  # noqa: E402
 from _results_page import cpu_model, write_page  # noqa: E402
 from _results_page import table as md_table  # noqa: E402
 
@@ -230,7 +237,8 @@ def match_accuracy(name, system, push, states, args):
     )
     x0 = jnp.asarray(states)
     compiled = fn.lower(x0, 1e-8).compile()
-    grid = [*TOLERANCE_GRID, 1e-12]
+    tolerances = args.grid
+    grid = [*tolerances, 1e-12]
     rows = {"pushjax": {}, **{m: {} for m in args.scipy_methods}}
     for tol in grid:
         traj = jax.tree.map(np.asarray, compiled(x0, tol))
@@ -261,8 +269,8 @@ def match_accuracy(name, system, push, states, args):
             }
     chosen = {}
     for code, row in rows.items():
-        ok = [t for t in TOLERANCE_GRID if row[t]["u_error"] <= args.target_error]
-        chosen[code] = max(ok) if ok else min(TOLERANCE_GRID)
+        ok = [t for t in tolerances if row[t]["u_error"] <= args.target_error]
+        chosen[code] = max(ok) if ok else min(tolerances)
     agreement = rows["pushjax"][1e-12]
     log(
         f"{name}: model agreement, pushjax at tol 1e-12 vs reference: "
@@ -710,8 +718,8 @@ def table(results) -> str:
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--sizes", default="1,100,10000", help="batch sizes N, comma-separated")
-    parser.add_argument("--out", default=str(Path(__file__).resolve().parent / "results"))
-    parser.add_argument("--quick", action="store_true", help="small sizes, for a smoke run")
+    parser.add_argument("--out", help="output directory (default benchmarks/results)")
+    add_quick(parser, "N = 4, SciPy on 2 trials, 3 tolerances")
     parser.add_argument("--scipy-trials", type=int, default=30)
     parser.add_argument("--check-trials", type=int, default=5, help="trials for the accuracy check")
     parser.add_argument("--target-error", type=float, default=1e-7, help="max |u - u_ref|, cm")
@@ -746,11 +754,17 @@ def main(argv=None):
 
     check_revision(parser, args.previous)
     sizes = [int(s) for s in args.sizes.split(",")]
+    args.grid = TOLERANCE_GRID
     if args.quick:
-        sizes = [1, 20]
-        args.scipy_trials, args.check_trials, args.profile_n = 4, 3, 50
+        sizes = [4]
+        args.scipy_trials, args.check_trials, args.profile_n = 2, 1, 8
+        args.repeats, args.grid = 1, (1e-6, 1e-8, 1e-10)
     args.scipy_methods = args.scipy_methods.split(",")
-    out_dir = Path(args.out)
+    if args.out is None and args.quick:
+        import tempfile
+
+        args.out = tempfile.mkdtemp(prefix="pushjax-quick-simulate-")
+    out_dir = Path(args.out or Path(__file__).resolve().parent / "results")
     out_dir.mkdir(parents=True, exist_ok=True)
 
     results = {
@@ -852,15 +866,28 @@ def main(argv=None):
         results["contacts"][name] = res
         (out_dir / "simulate.json").write_text(json.dumps(results, indent=1, default=float))
     results["load_average"] = list(os.getloadavg())
-    text = table(results)
+    goals = Targets(args.quick)
+    for name, res in results["contacts"].items():
+        agreement = res["accuracy"]["agreement_at_1e-12"]
+        goals.check(
+            f"model agreement, {name}",
+            agreement["u_error"] <= args.target_error and agreement["outcomes_match"],
+            f"max |du| {agreement['u_error']:.2e} cm <= {args.target_error:g}, outcomes "
+            f"match {agreement['outcomes_match']}",
+            "pushjax at 1e-12 and SciPy DOP853 at 1e-13 integrate the same model",
+            quick=True,
+        )
+    results["targets"] = goals.rows()
+    text = table(results) + "\n\n" + goals.report()
     print(text, flush=True)
     (out_dir / "simulate.json").write_text(json.dumps(results, indent=1, default=float))
     (out_dir / "simulate.txt").write_text(text + "\n")
     log(f"wrote {out_dir / 'simulate.json'} and {out_dir / 'simulate.txt'}")
-    _write_results_page(results)
+    _write_results_page(results, page_dir(args, out_dir))
+    return goals.exit_code()
 
 
-def _write_results_page(results) -> None:
+def _write_results_page(results, directory=None) -> None:
     sections = []
     for name, res in results["contacts"].items():
         acc, sp = res["accuracy"], res["scipy"]
@@ -927,8 +954,9 @@ def _write_results_page(results) -> None:
             "push-s/s: simulated push-seconds (each trial up to its end) per wall-second; "
             "per CPU-s: per CPU-second of this process, less sensitive to other load."
         ),
+        directory=directory,
     )
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(main())

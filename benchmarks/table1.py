@@ -1,6 +1,6 @@
 """Benchmark: Table 1's GHO trials in pushjax against a NumPy/SciPy implementation.
 
-    python benchmarks/table1.py [--sizes 30,180,1000] [--reference 2] [--out DIR]
+    python benchmarks/table1.py [--sizes 30,180,1000] [--reference 2] [--out DIR] [--quick]
 
 Measures, in one run:
 
@@ -27,7 +27,14 @@ both versions are compared.
 
 Ratios are printed and written to `DIR/bench_table1.json` and `.txt`, and as a page of
 the documentation site, `docs/results/table1.md`. The machine's load average is
-recorded too: timings on a shared machine are upper bounds.
+recorded too: timings on a shared machine are upper bounds. Nothing is asserted (the
+timings are the machine's; the SciPy reference's outcomes are reported beside
+pushjax's, and its stopping rules are not all pushjax's).
+
+`--quick`: the same steps at 2 trials per row (12 trials): the throughput at that
+size only, one SciPy trial per contact type, no tolerance or compile-cache check, the
+profile on 16 states and the matmul peak at 256 × 256; outputs and the page to `--out`
+(default a temporary directory).
 """
 
 from __future__ import annotations
@@ -56,6 +63,7 @@ import pushjax  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).parent))
 import _peak  # noqa: E402
+from _quick import add_quick, out_dir, page_dir  # noqa: E402
 from _results_page import cpu_model, table, write_page  # noqa: E402
 
 # The SciPy reference (`_gho_reference`) is imported where it is used, so that a
@@ -169,7 +177,7 @@ def _rhs_profile(n=512):
     return out
 
 
-def _flop_fraction(results, wall_s):
+def _flop_fraction(results, wall_s, peak_n=2048):
     """The run's useful arithmetic against the float64 matmul peak (`_peak`).
 
     Useful: per Tsit5 step of a trial's joint solve, 6 evaluations (FSAL) of the
@@ -183,7 +191,7 @@ def _flop_fraction(results, wall_s):
         )
         per_eval[contact] = flop
         useful += flop * 6 * float(np.sum(np.asarray(result.num_steps)))
-    peak = _peak.matmul_peak()
+    peak = _peak.matmul_peak(peak_n)
     return {
         "flop_per_joint_evaluation": per_eval,
         "matmul_peak_gflop_s": peak / 1e9,
@@ -274,22 +282,29 @@ def _cache_check() -> dict:
 
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--sizes", default="30,180,1000", help="trial counts for throughput")
-    p.add_argument("--reference", type=int, default=2, help="SciPy trials per contact type")
+    p.add_argument("--sizes", help="trial counts for throughput (default 30,180,1000)")
+    p.add_argument("--reference", type=int, help="SciPy trials per contact type (default 2)")
     p.add_argument("--tighter", type=float, default=1e-9, help="rtol = atol of the check")
     p.add_argument("--skip-tolerance-check", action="store_true")
     p.add_argument("--skip-cache-check", action="store_true")
-    p.add_argument("--out", default="results/bench_table1")
+    p.add_argument("--out", help="output directory (default results/bench_table1)")
     p.add_argument(
         "--previous", metavar="REV", help="also run the 180 trials on pushjax at this revision"
     )
     p.add_argument("--time-only", action="store_true", help=argparse.SUPPRESS)  # for --previous
+    add_quick(p, "2 trials per row, one SciPy trial per contact, no cache check")
     args = p.parse_args(argv)
     from _previous import check_revision
 
     check_revision(p, args.previous)
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+    per_row = 2 if args.quick else 30
+    if args.sizes is None:
+        args.sizes = str(6 * per_row) if args.quick else "30,180,1000"
+    if args.reference is None:
+        args.reference = 1 if args.quick else 2
+    if args.quick:
+        args.skip_tolerance_check = args.skip_cache_check = True
+    out = out_dir(args, "results/bench_table1", "table1")
     report = {
         "devices": [str(d) for d in jax.devices()],
         "cpu_model": cpu_model(),
@@ -308,24 +323,24 @@ def main(argv=None):
     # once, from two threads): the first call builds the trials, traces and compiles;
     # the second runs the compiled programs. Then the same batches through
     # `run_trials` (compiled by then) for the counts and steps.
-    _, first, _ = _timed(pushjax.table1)
-    _, second, second_cpu = _timed(pushjax.table1)
-    batches = _table1_batches(30, 0)
+    _, first, _ = _timed(lambda: pushjax.table1(per_row))
+    _, second, second_cpu = _timed(lambda: pushjax.table1(per_row))
+    batches = _table1_batches(per_row, 0)
     results, _, _ = _run(batches)
     report["table1"] = {
-        "trials": 180,
+        "trials": 6 * per_row,
         "first_call_s": first,
         "wall_after_compile_s": second,
         "compile_s": first - second,
         "cpu_after_compile_s": second_cpu,
         "simulated_s": _simulated_seconds(results),
-        "counts": _counts(batches, results, 30),
+        "counts": _counts(batches, results, per_row),
         "mean_steps": {c: float(np.mean(np.asarray(r.num_steps))) for c, r in results.items()},
         "max_steps": {c: int(np.max(np.asarray(r.num_steps))) for c, r in results.items()},
     }
     t = report["table1"]
     print(
-        f"Table 1 (180 trials): compile {t['compile_s']:.1f} s, after compile "
+        f"Table 1 ({t['trials']} trials): compile {t['compile_s']:.1f} s, after compile "
         f"{t['wall_after_compile_s']:.2f} s ({t['cpu_after_compile_s']:.2f} CPU-s on "
         f"{os.cpu_count()} cores); mean steps {t['mean_steps']}",
         flush=True,
@@ -391,7 +406,8 @@ def main(argv=None):
             "scipy_s_per_simulated_s": scipy_per_sim,
             "scipy_trials_per_s": scipy_trials_per_s,
             "pushjax_s_per_simulated_s": mine_per_sim,
-            "speedup_vs_scipy_trials_per_s": (180 / t["wall_after_compile_s"]) / scipy_trials_per_s,
+            "speedup_vs_scipy_trials_per_s": (t["trials"] / t["wall_after_compile_s"])
+            / scipy_trials_per_s,
             "paper_s_per_simulated_s": PAPER_SECONDS_PER_SIMULATED_SECOND[contact],
             "speedup_vs_paper": PAPER_SECONDS_PER_SIMULATED_SECOND[contact] / mine_per_sim,
         }
@@ -420,15 +436,18 @@ def main(argv=None):
         )
 
     # 6. What bounds it.
-    report["rhs_profile_s_per_state"] = _rhs_profile()
-    report["peak"] = _flop_fraction(results, second)
+    report["rhs_profile_s_per_state"] = _rhs_profile(16 if args.quick else 512)
+    report["peak"] = _flop_fraction(results, second, 256 if args.quick else 2048)
     report["load_average_end"] = os.getloadavg()
+    runs = [r for info in ref.values() for r in info["runs"]]
+    same = sum(r["outcome_scipy"] == r["outcome_pushjax"] for r in runs)
+    report["scipy_outcomes_agree"] = [same, len(runs)]
 
     lines = [
         f"{report['cpu_model']}: devices {report['devices']} (cpu_count {report['cpu_count']}), "
         "load average "
         f"{report['load_average_start']} -> {report['load_average_end']}",
-        f"Table 1, 180 trials: compile {t['compile_s']:.1f} s, wall after compile "
+        f"Table 1, {t['trials']} trials: compile {t['compile_s']:.1f} s, wall after compile "
         f"{t['wall_after_compile_s']:.2f} s (targets 10 s, 1 s), "
         f"{t['cpu_after_compile_s']:.2f} CPU-s",
         "throughput: "
@@ -485,12 +504,14 @@ def main(argv=None):
         f"{100 * peak['fraction_of_peak']:.2f}% of the float64 matmul peak "
         f"{peak['matmul_peak_gflop_s']:.1f} GFLOP/s measured in this run"
     )
+    lines.append(f"SciPy reference: same outcome as pushjax in {same} of {len(runs)} trials")
     text = "\n".join(lines)
     print(text)
     (out / "bench_table1.txt").write_text(text + "\n")
     (out / "bench_table1.json").write_text(json.dumps(report, indent=2, default=float))
     print(f"wrote {out}/bench_table1.json, bench_table1.txt")
-    _write_results_page(report)
+    _write_results_page(report, page_dir(args, out))
+    return 0
 
 
 _COUNT_KEYS = (
@@ -526,12 +547,12 @@ def _count_rows(counts):
     return rows
 
 
-def _write_results_page(report):
+def _write_results_page(report, directory=None):
     t = report["table1"]
     header = ["contact", "a_F (cm/s²)", "λ", "paper ok (t s)", "pushjax ok (t s)", *_COUNT_KEYS]
     sections = [
         (
-            "Table 1 (plain GHO inverse, exact measurements, seed 0)",
+            f"Table 1 (plain GHO inverse, exact measurements, seed 0, {t['trials']} trials)",
             table(header, _count_rows(t["counts"])),
         ),
         (
@@ -539,8 +560,11 @@ def _write_results_page(report):
             table(
                 ["measure", "value"],
                 [
-                    ["Table 1, 180 trials: compile (s)", t["compile_s"]],
-                    ["Table 1, 180 trials: wall after compile (s)", t["wall_after_compile_s"]],
+                    [f"Table 1, {t['trials']} trials: compile (s)", t["compile_s"]],
+                    [
+                        f"Table 1, {t['trials']} trials: wall after compile (s)",
+                        t["wall_after_compile_s"],
+                    ],
                     *([f"mean solver steps per trial, {c}", v] for c, v in t["mean_steps"].items()),
                     *(
                         [f"throughput at {r['trials']} trials (trials/s)", r["trials_per_s"]]
@@ -643,10 +667,11 @@ def _write_results_page(report):
         "table1",
         "Table 1: counts and speed",
         sections,
-        summary="The paper's six Table 1 rows, 30 trials each, as `pushjax table1` runs them; "
-        "then the same trials' speed against a SciPy port and the paper.",
+        summary=f"The paper's six Table 1 rows, {t['trials'] // 6} trials each, as `pushjax "
+        "table1` runs them; then the same trials' speed against a SciPy port and the paper.",
+        directory=directory,
     )
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(main())

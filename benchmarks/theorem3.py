@@ -21,7 +21,14 @@ the GHO rank at ω = 0, v_T = v_FT, where the paper's pushes start.
 
 Results go to `--out` (default `benchmarks/results/theorem3.txt`) and to a page of the
 documentation site, `docs/results/theorem3.md`.
-Run: `python benchmarks/theorem3.py` (`--quick` for a smoke run).
+Run: `python benchmarks/theorem3.py`. `--quick` (a smoke run): the demo heptagon only,
+100 random states (20 with friction) plus the structured set, 400 values of ω in the
+GHO survey; the report and the page go to `--out` (a directory; default a temporary
+one).
+
+Check (exit code 1 when it fails, in quick runs too): with the corrected drift, the
+rank is 6 at every state sampled (Theorem 3), at order 3 or else 4. The printed drift
+is reported, not asserted.
 """
 
 from __future__ import annotations
@@ -33,14 +40,20 @@ import sys
 import time
 from pathlib import Path
 
-import jax
-import jax.numpy as jnp
-import numpy as np
+import _pushjax_cli
 
-import pushjax
-from pushjax import PAPER_HEPTAGON
+# The console script's XLA setting, before JAX starts (docs: "Compiling faster on CPU").
+_pushjax_cli.configure_xla()
+
+import jax  # noqa: E402
+import jax.numpy as jnp  # noqa: E402
+import numpy as np  # noqa: E402
+
+import pushjax  # noqa: E402
+from pushjax import PAPER_HEPTAGON  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _quick import Targets, add_quick  # noqa: E402
 from _results_page import code, table, write_page  # noqa: E402
 
 POLYGONS = {
@@ -200,16 +213,26 @@ def survey_gho(name, vertices, mu, drift, lines, samples=4000):
     print("\n".join(lines[first:]), flush=True)
 
 
-def main():
+def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--states", type=int, default=20_000)
     parser.add_argument("--friction-states", type=int, default=2_000)
-    parser.add_argument("--quick", action="store_true", help="small samples, two polygons")
+    add_quick(parser, "the demo heptagon, 100 states")
     parser.add_argument("--gho-only", action="store_true", help="only the GHO-map survey")
-    parser.add_argument("--out", default="benchmarks/results/theorem3.txt")
-    args = parser.parse_args()
-    polygons = dict(list(POLYGONS.items())[:2]) if args.quick else POLYGONS
-    n0, n1 = (500, 100) if args.quick else (args.states, args.friction_states)
+    parser.add_argument(
+        "--out", help="report file (default benchmarks/results/theorem3.txt) or directory"
+    )
+    args = parser.parse_args(argv)
+    if args.out is None and args.quick:
+        import tempfile
+
+        args.out = tempfile.mkdtemp(prefix="pushjax-quick-theorem3-")
+    out = Path(args.out or "benchmarks/results/theorem3.txt")
+    if out.is_dir() or not out.suffix:
+        out = out / "theorem3.txt"
+    polygons = dict(list(POLYGONS.items())[:1]) if args.quick else POLYGONS
+    n0, n1 = (100, 20) if args.quick else (args.states, args.friction_states)
+    samples = 400 if args.quick else 4000
     lines = ["Theorem 3: rank of the observability codistribution (order 3, then 4 where needed)"]
     all_full = True
     records = []
@@ -219,9 +242,24 @@ def main():
     lines += ["", f"rank 6 everywhere sampled: {all_full}", "", "GHO map singular set"]
     gho_start = len(lines)
     for mu, drift in [(0.0, "corrected"), (0.0, "printed"), (0.3, "corrected")]:
-        survey_gho("heptagon (demo)", PAPER_HEPTAGON, mu, drift, lines)
+        survey_gho("heptagon (demo)", PAPER_HEPTAGON, mu, drift, lines, samples)
+    gho_lines = lines[gho_start:]
+    goals = Targets(args.quick)
+    corrected = [r for r in records if r["drift"] == "corrected"]
+    short = [
+        f"{r['polygon']} mu={r['mu']}" for r in corrected if set(r["final_ranks"]) != {6}
+    ]
+    if records:
+        goals.check(
+            "rank 6 (corrected drift)",
+            not short,
+            "everywhere sampled" if not short else "short of 6 in " + ", ".join(short),
+            "Theorem 3: the state is observable from the contact (order <= 4)",
+            quick=True,
+        )
+    lines += ["", goals.report()]
+    print("\n" + goals.report(), flush=True)
     text = "\n".join(lines)
-    out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(text + "\n")
     print(f"-> {out}")
@@ -263,7 +301,7 @@ def main():
             "Singular set of the GHO map",
             "Values of ω where det ∂Φ/∂x changes sign on lines of constant u and "
             "w = v_T − v_FT (in brackets: the closed-form cones, μ = 0 and the corrected "
-            "drift only).\n\n" + code("\n".join(lines[gho_start:])),
+            "drift only).\n\n" + code("\n".join(gho_lines)),
         )
     )
     write_page(
@@ -272,8 +310,10 @@ def main():
         sections,
         summary="The paper's frictionless 6-state system on several polygons, with support "
         "friction off (μ = 0) and on (μ = 0.3), with the corrected and the printed drift.",
+        directory=out.parent if args.quick else None,
     )
+    return goals.exit_code()
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(main())

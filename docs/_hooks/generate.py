@@ -173,11 +173,16 @@ def cli_page() -> str:
 # --- Results ----------------------------------------------------------------------
 
 
+#: Scripts of `benchmarks/` that are not benchmarks (they write no results page).
+NOT_BENCHMARKS = {"run_quick"}  # runs every benchmark's --quick mode, for CI
+
+
 def benchmarks() -> dict[str, str]:
-    """`{name: first docstring line}` of the benchmark scripts (`benchmarks/*.py`)."""
+    """`{name: first docstring line}` of the benchmark scripts (`benchmarks/*.py`, less
+    the `_` helpers and `NOT_BENCHMARKS`)."""
     out = {}
     for path in sorted(BENCHMARKS.glob("*.py")):
-        if path.name.startswith("_"):
+        if path.name.startswith("_") or path.stem in NOT_BENCHMARKS:
             continue
         doc = ast.get_docstring(ast.parse(path.read_text())) or ""
         first = doc.strip().splitlines()[0] if doc.strip() else path.stem
