@@ -2,9 +2,15 @@
 
 The recordings are synthetic MIT Push files (`pushjax.synthetic_mitpush`: 250 Hz
 streams, a force bias, clock offsets, a pose dropout, 14 Hz force oscillation, noisy
-tip positions and sliding contact, μ_c = 0.15) and a pushjax CSV. Every score is
-checked against the simulation's truth, computed here from `MITPushTruth`, not from
-the estimate's own scoring.
+tip positions and sliding contact, μ_c = 0.15), and a pushjax CSV of an independent
+simulation (the maximal-coordinate reference, with effects the estimator does not
+model). Every score is checked against the simulation's truth, computed here from
+`MITPushTruth` or the reference, not from the estimate's own scoring.
+
+Tracing and compiling the estimator's fit takes minutes, so every estimate here (the
+known edge, each edge of the banks, the CSV) shares one fit program: the same object,
+settings, sample rate and padded window length. `known_edge` compiles it; the others
+assert (with a `jax.monitoring` listener) that they compile no fit program.
 """
 
 import contextlib
@@ -19,9 +25,17 @@ import pytest
 
 import pushjax
 from pushjax._cli import main
+from pushjax._cli._estimate import PAD
 from pushjax._estimators._mle import MLEEstimator
 from pushjax._estimators._mle._model import _robust
 from pushjax._estimators._mle._parameters import _rest_state
+from pushjax._experiments._recorded_push import (
+    fit_recording,
+    mitpush_recording,
+    prepare_recording,
+    score_estimate,
+)
+from tests.reference import maximal
 
 R = 0.475  # the MIT probe's radius, cm
 SQUARE = [[-4.5, -4.5], [4.5, -4.5], [4.5, 4.5], [-4.5, 4.5]]  # rect1: 9 cm, 837.4 g
@@ -108,127 +122,327 @@ def _true_centroid(truth, t_unix):
     )
 
 
+#: JAX records this `jax.monitoring` duration event, with the program's name as
+#: `fun_name`, for every program it compiles or loads from the persistent compilation
+#: cache, and none for a program found in jit's in-memory cache (jax/_src/dispatch.py,
+#: `BACKEND_COMPILE_EVENT`; jax/_src/interpreters/pxla.py).
+_COMPILE_EVENT = "/jax/core/compile/backend_compile_duration"
+#: The estimator's fit program (`pushjax._experiments._recorded_push._fit_fn`): one
+#: program serves the known-edge fit and every edge of the bank.
+_FIT_PROGRAM = "_fit_fn"
+
+
+@contextlib.contextmanager
+def _compiled_programs():
+    """The names of the programs compiled (or loaded from the disk cache) in the block."""
+    names = []
+
+    def listener(event, duration, **kwargs):
+        if event == _COMPILE_EVENT:
+            names.append(str(kwargs.get("fun_name")))
+
+    jax.monitoring.register_event_duration_secs_listener(listener)
+    try:
+        yield names
+    finally:
+        jax.monitoring.unregister_event_duration_listener(listener)
+
+
+def _fit_programs(names):
+    return [n for n in names if _FIT_PROGRAM in n]
+
+
+def _estimate(argv):
+    """`pushjax estimate ARGV` in-process: (exit code, stdout, programs compiled)."""
+    printed = io.StringIO()
+    with _compiled_programs() as compiled, contextlib.redirect_stdout(printed):
+        code = main(["estimate", *argv])
+    return code, printed.getvalue(), compiled
+
+
 @pytest.fixture(scope="module")
 def known_edge(mit):
+    """The module's first fit: it compiles the fit program, which every later estimate
+    here reuses (the same window length after padding, sample rate and settings)."""
     tmp, scenario, path, truth = mit
     out = tmp / "out"
-    printed = io.StringIO()
-    with contextlib.redirect_stdout(printed):
-        code = main(["estimate", str(scenario), str(path), "--fit", "u0,mu,bias", "--json",
-                 "--out", str(out)])  # fmt: skip
-    return code, out / path.stem, printed.getvalue()
+    code, printed, compiled = _estimate(
+        [str(scenario), str(path), "--fit", "u0,mu,bias", "--json", "--out", str(out)]
+    )
+    return code, out / path.stem, printed, compiled
+
+
+#: Standard errors: the fit's Laplace standard errors use the force noise re-estimated
+#: from the residuals (1.4826 MAD), so a Gaussian error beyond 5 of them has odds
+#: 6e-7 (two-sided). The recording's 14 Hz, ±20% vibration is not in the model; it is
+#: zero-mean over the 0.7 s window (~10 periods), and the measured errors of μ and the
+#: bias stay below 1 standard error, so 5 leaves a wide margin. (The pose's and u0's
+#: standard errors are not usable as bounds here: the fit reports x_stderr ~7 cm,
+#: theta_stderr ~1000 rad and u0_stderr ~80 cm for errors of 0.1-0.8 cm, a
+#: near-singular Laplace covariance along s0/u0, so 5 of them would pass anything.)
+K_SE = 5.0
+#: Motion capture noise of `_synthetic` (cm, rad), which the score's truth carries.
+POSE_NOISE = (0.05, 0.002)
+#: The pose accuracy required of a fit, a specification rather than a derived bound
+#: (the standard errors above being unusable): the final position within 0.5 cm (the
+#: probe's radius, 0.475 cm: the finger must be placed on the right spot of the edge),
+#: 1/13 of the 6.5 cm the object travels; the yaw within 3°. Measured on `known_edge`:
+#: 0.15 cm, 0.65° at the end; along the path 0.22 cm at most (at the start, where the
+#: fit trades u0 (0.86 cm off) against the yaw (7.7° off) along the flat s0/u0 direction).
+POSITION_TOL, YAW_TOL_DEG = 0.5, 3.0
 
 
 def test_known_edge_outputs_and_scores(mit, known_edge):
     tmp, scenario, path, truth = mit
-    code, out, printed = known_edge
+    code, out, printed, compiled = known_edge
     assert code == 0
+    # The listener sees the fit program: the "compiles nothing new" checks below can fail.
+    assert _fit_programs(compiled), compiled
     result = json.loads((out / "estimate.json").read_text())
     for key in ("edge", "edge_probabilities", "u0", "u0_stderr", "params", "final_pose", "loss",
                 "samples_used", "status", "score"):  # fmt: skip
         assert key in result
     assert result["edge"] == 0 and result["edge_probabilities"] is None
     assert result["status"] == ["ok"]
-    # The final pose against the simulation, at the window's last time.
-    t_end = result["final_time"]
-    true_end = _true_centroid(truth, [t_end])[0]
-    fp = result["final_pose"]
-    position_error = math.hypot(fp["x"] - true_end[0], fp["y"] - true_end[1])
-    yaw_error = abs(math.degrees(fp["theta"] - true_end[2]))
-    assert position_error < 0.5, position_error
-    assert yaw_error < 3.0, yaw_error
-    # The friction and the bias from the force scale and the still samples.
-    mu, mu_se = result["params"]["mu"]["value"], result["params"]["mu"]["stderr"]
-    assert abs(mu - MU) < 0.03 and 0 < mu_se < 0.03
-    for k, name in enumerate(("bias_x", "bias_y")):
-        assert abs(result["params"][name]["value"] - BIAS[k]) < 3000.0
-    # The score block agrees with the truth, and beats the object-does-not-move baseline.
-    score = result["score"]
-    assert score["true_edge"] == 0 and score["edge_correct"]
-    assert abs(score["true_u0_cm"] - U0) < 0.1  # u drifts a little before the first pose
-    assert abs(score["u0_error_cm"] - abs(result["u0"] - score["true_u0_cm"])) < 1e-12
-    assert score["final_position_error_cm"] < 0.5
-    assert score["final_position_error_cm"] < 0.2 * score["baseline"]["final_position_error_cm"]
-    assert score["pose_rmse_cm"] < score["baseline"]["pose_rmse_cm"]
-    # The CSV: the recording's time base (Unix s, tip clock), one row per used sample.
     rows = np.genfromtxt(out / "trajectory.csv", delimiter=",", names=True)
     assert rows.dtype.names == pushjax._cli._estimate.TRAJECTORY_CSV_COLUMNS
+    t_end = result["final_time"]
     assert abs(rows["t"][-1] - t_end) < 1e-9
     assert truth.t0_unix - 0.05 < rows["t"][0] < truth.t0_unix + 0.1
-    true_path = _true_centroid(truth, rows["t"])
-    assert np.max(np.hypot(rows["x"] - true_path[:, 0], rows["y"] - true_path[:, 1])) < 0.6
     assert np.all(np.isfinite(rows["x_stderr"]))
-    # The RMS pose errors over time, from the CSV and the simulation, away from the
-    # dropout (the score uses the noisy motion capture: 0.05 cm, 0.002 rad).
+    # The final pose (the CSV's last row) against the simulation, not the file.
+    fp = result["final_pose"]
+    assert (fp["x"], fp["y"], fp["theta"]) == (rows["x"][-1], rows["y"][-1], rows["theta"][-1])
+    true_path = _true_centroid(truth, rows["t"])
+    dp = np.hypot(rows["x"] - true_path[:, 0], rows["y"] - true_path[:, 1])
+    dth = np.degrees(np.abs(rows["theta"] - true_path[:, 2]))
+    assert dp[-1] < POSITION_TOL and dth[-1] < YAW_TOL_DEG, (dp[-1], dth[-1])
+    assert np.max(dp) < POSITION_TOL, np.max(dp)
+    # The friction and the bias, in their standard errors (the bias's from the still
+    # samples' mean, ~5000 / √50 ≈ 700 dyn).
+    for name, true in (("mu", MU), ("bias_x", BIAS[0]), ("bias_y", BIAS[1])):
+        value, se = result["params"][name]["value"], result["params"][name]["stderr"]
+        assert 0 < se and abs(value - true) < K_SE * se, (name, value, se)
+    # u0: the score's truth is the contact from the motion capture at the window's first
+    # sample; the simulation's u there differs by the pose noise projected on the edge,
+    # σ_u <= 0.05 cm + 0.002 rad × 9 cm (the finger's distance from the edge's foot),
+    # so 5σ_u < 0.35 cm.
+    score = result["score"]
+    u_first = np.interp(rows["t"][0] - truth.t0_unix, np.asarray(truth.trajectory.t),
+                        np.asarray(truth.trajectory.u))  # fmt: skip
+    assert abs(score["true_u0_cm"] - u_first) < 5 * (POSE_NOISE[0] + 9 * POSE_NOISE[1])
+    assert score["true_edge"] == 0 and score["edge_correct"]
+    assert abs(score["u0_error_cm"] - abs(result["u0"] - score["true_u0_cm"])) < 1e-12
+    # The score block (against the noisy motion capture ε) agrees with the simulation's
+    # errors d: |‖d + ε‖ - ‖d‖| <= ‖ε‖ (triangle inequality), and the RMS over samples
+    # likewise within rms ε (Minkowski). Isotropic 2D noise of σ = 0.05 cm: ‖ε‖ > 5σ
+    # has odds e^{-12.5}; rms ε over the ~125 samples is σ√2 (1 ± 0.1), below 2σ√2.
+    # The yaw: σ = 0.002 rad = 0.115°, rms below 2σ. (Resampling on the tip clock
+    # interpolates the noise, which only lowers its spread.)
     tau = rows["t"] - truth.t0_unix
-    seen = (tau < 0.3 - 0.01) | (tau > 0.5 + 0.01)
-    dp = np.hypot(rows["x"] - true_path[:, 0], rows["y"] - true_path[:, 1])[seen]
-    dth = np.degrees(np.abs(rows["theta"] - true_path[:, 2]))[seen]
-    assert abs(score["pose_rmse_cm"] - np.sqrt(np.mean(dp**2))) < 0.05
-    assert abs(score["pose_rmse_deg"] - np.sqrt(np.mean(dth**2))) < 0.3
-    assert score["samples"] == pytest.approx(seen.sum(), abs=6)
+    seen = (tau < 0.3 - 0.01) | (tau > 0.5 + 0.01)  # away from the dropout [0.3, 0.5) s
+    sigma_p, sigma_deg = POSE_NOISE[0], math.degrees(POSE_NOISE[1])
+    assert abs(score["final_position_error_cm"] - dp[-1]) < 5 * sigma_p
+    assert abs(score["final_yaw_error_deg"] - dth[-1]) < 5 * sigma_deg
+    assert abs(score["pose_rmse_cm"] - np.sqrt(np.mean(dp[seen] ** 2))) < 2 * math.sqrt(2) * sigma_p
+    assert abs(score["pose_rmse_deg"] - np.sqrt(np.mean(dth[seen] ** 2))) < 2 * sigma_deg
+    # The margins of `seen` (0.01 s = 2.5 samples each side of the dropout) and the
+    # dropout's ends on the resampled clock leave at most 2 × 3 + 1 samples apart.
+    assert score["samples"] == pytest.approx(seen.sum(), abs=7)
+    # The object-does-not-move baseline misses the 6.5 cm the object travels.
+    assert score["baseline"]["final_position_error_cm"] > 6.0
+    assert score["final_position_error_cm"] < POSITION_TOL + 5 * sigma_p
+    assert score["pose_rmse_cm"] < score["baseline"]["pose_rmse_cm"]
     assert (out / "estimate.png").stat().st_size > 0
     printed = json.loads(printed)
     assert printed["recordings"][0] == result
 
 
-def test_auto_edge_finds_the_edge(tmp_path):
+def _trapezoid_recording(tmp, name, edge, u0, seed=0):
+    """A `_synthetic` push of `TRAPEZOID`'s `edge` at `u0`, and its scenario (which names
+    edge 0: `--edge auto` must not need the right one)."""
+    system = _system(edge=edge, vertices=TRAPEZOID)
+    est = MLEEstimator(system, _push(), measurement="force", contact="coulomb")
+    x0 = np.asarray(_rest_state(est, jnp.asarray(R * math.pi / 2), jnp.asarray(u0)))
+    mitpush, truth = pushjax.synthetic_mitpush(
+        system, _push(), x0, 0.8, key=jax.random.PRNGKey(seed), force_bias=BIAS,
+        force_noise=5000.0, oscillation=(0.2, 14.0), clock_offsets=(0.003, -0.002),
+        dropouts=[(0.3, 0.2)], pose_noise=POSE_NOISE, tip_noise=0.005,
+    )  # fmt: skip
+    assert truth.end_time > 0.79, truth.outcome  # the push kept contact to its end
+    path = tmp / f"{name}.json"
+    pushjax.write_mitpush(path, mitpush)
+    scenario = tmp / f"{name}.toml"
+    scenario.write_text(SCENARIO.replace(str(SQUARE), str(TRAPEZOID)))
+    return path, scenario, truth
+
+
+#: The bank's posterior odds. An edge is only "found" if it takes at least 0.95 of the
+#: posterior (odds 19:1, a log-evidence margin of ln 19 ≈ 2.9 over all others together).
+#: On the cases below the other edges cannot reproduce the force history (the measured
+#: log-evidence margins are in the hundreds), so 0.95 holds with a wide margin.
+P_EDGE = 0.95
+
+
+def test_auto_edge_finds_the_edge(tmp_path, known_edge):
     """`--edge auto` on a trapezoid whose edges differ picks the pushed edge (0).
 
-    The bank fits each edge with the known-edge fit's program (`known_edge`, the same
-    window length and settings): in this module it compiles nothing new."""
-    mitpush, truth = _synthetic(vertices=TRAPEZOID, u0=-3.0)
-    path = tmp_path / "trapezoid.json"
-    pushjax.write_mitpush(path, mitpush)
-    scenario = tmp_path / "trapezoid.toml"
-    scenario.write_text(SCENARIO.replace(str(SQUARE), str(TRAPEZOID)))
+    The bank fits each edge with the known-edge fit's program (`known_edge`: the same
+    window length and settings), so the bank compiles no fit program (asserted)."""
+    path, scenario, truth = _trapezoid_recording(tmp_path, "trapezoid", 0, -3.0)
     out = tmp_path / "out"
-    printed = io.StringIO()
-    with contextlib.redirect_stdout(printed):
-        code = main(["estimate", str(scenario), str(path), "--edge", "auto",
-                     "--fit", "u0,mu,bias", "--json", "--out", str(out)])  # fmt: skip
+    code, _, compiled = _estimate([str(scenario), str(path), "--edge", "auto", "--fit",
+                                   "u0,mu,bias", "--json", "--out", str(out)])  # fmt: skip
     assert code == 0
+    assert not _fit_programs(compiled), compiled
     result = json.loads((out / path.stem / "estimate.json").read_text())
     probs = {int(e): p for e, p in result["edge_probabilities"].items()}
     system = _system(mu=0.4, vertices=TRAPEZOID)
     assert set(probs) == set(pushjax.pushable_edges(system)) == {0, 1, 2, 3}
     assert abs(sum(probs.values()) - 1.0) < 1e-9
-    assert result["edge"] == 0 and probs[0] == max(probs.values()) and probs[0] > 0.5, probs
+    assert result["edge"] == 0 and probs[0] > P_EDGE, probs
+    assert result["score"]["edge_correct"]
     # The final pose against the simulation, not the estimate's own score.
     fp = result["final_pose"]
     true_end = _true_centroid(truth, [result["final_time"]])[0]
-    assert math.hypot(fp["x"] - true_end[0], fp["y"] - true_end[1]) < 0.5
-    assert result["score"]["edge_correct"]
+    assert math.hypot(fp["x"] - true_end[0], fp["y"] - true_end[1]) < POSITION_TOL
+    assert abs(math.degrees(fp["theta"] - true_end[2])) < YAW_TOL_DEG
 
 
-def test_pushjax_csv_recording(tmp_path):
-    """A pushjax CSV of a frictionless push, read through a calibrated sensor
-    (`--sensor calibration.json`, as `pushjax calibrate` writes it): u0 within 3
-    standard errors of the truth."""
-    system = pushjax.PushSystem(pushjax.Polygon(SQUARE), edge=0, finger_radius=1.0,
-                                support_mu=0.3, contact_mu=0.0, mass=100.0)  # fmt: skip
-    push = pushjax.Push([0.0, 5.0], [[0.5, 2.0, 0.0]], position=(0.0, -5.5))
-    x0 = pushjax.initial_state(system, push, contact=1.0, normal_angle=math.pi / 2)
-    sensor = pushjax.ForceSensor(offset=(300.0, -200.0), rotation=0.02, gain=(1.05, 0.97))
-    calibration = tmp_path / "calibration.json"
-    calibration.write_text(
-        json.dumps({"offset": [300.0, -200.0], "rotation_deg": math.degrees(0.02),
-                    "gain": [1.05, 0.97]})
+@pytest.mark.parametrize("edge, u0", [(2, 0.5)])
+def test_edge_bank_on_other_edges(tmp_path, known_edge, edge, u0):
+    """The bank (as `--edge auto` runs it, `prepare_recording` and `fit_recording`,
+    without the noise refit) finds the short top edge (2, 3 cm) too,
+    with the known-edge fit's program (no fit program compiled)."""
+    path, _, truth = _trapezoid_recording(tmp_path, f"edge{edge}", edge, u0)
+    scenario_system = _system(mu=0.4, vertices=TRAPEZOID)
+    recording = mitpush_recording(pushjax.read_mitpush(path), scenario_system)
+    options = dict(edge="auto", fit=("u0", "mu", "bias"), loss="huber")
+    problem = prepare_recording(scenario_system, recording, **options)
+    # The CLI's padding (`_estimate.PAD`), so that the window matches `known_edge`'s.
+    size = PAD * -(-(problem.window[1] - problem.window[0] + 1) // PAD)
+    problem = prepare_recording(scenario_system, recording, num_samples=size, **options)
+    with _compiled_programs() as compiled:
+        estimate = fit_recording(problem, refit_noise=False)
+    assert not _fit_programs(compiled), compiled
+    probs = estimate.edge_probabilities
+    assert set(probs) == {0, 1, 2, 3} and abs(sum(probs.values()) - 1.0) < 1e-9
+    assert estimate.edge == edge and probs[edge] > P_EDGE, probs
+    score = score_estimate(estimate, recording, scenario_system)
+    assert score["edge_correct"] and score["true_edge"] == edge
+
+
+# An independent simulation, recorded as a pushjax CSV through a calibrated sensor: the
+# maximal-coordinate reference (tests/reference/maximal.py, its own geometry, support
+# friction quadrature, contact forces and integrator), with effects the estimator does
+# not model: 30% of the weight on the four corners (support pressure β = 0.3, while the
+# estimator assumes uniform pressure), a ±40% 14 Hz vibration of the force, force
+# samples taken up to 1 ms off their time stamps, and a force bias the calibration does
+# not know. The finger, object, push and time base are `known_edge`'s, so the estimate
+# reuses its fit program.
+BETA = 0.3
+CALIBRATION = dict(offset=(300.0, -200.0), rotation=0.02, gain=(1.05, 0.97))
+
+
+def _rotation(angle):
+    c, s = math.cos(angle), math.sin(angle)
+    return np.array([[c, -s], [s, c]])
+
+
+@pytest.fixture(scope="module")
+def independent(mit, tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("independent")
+    _, _, path, truth = mit
+    # `known_edge`'s time base: the MIT file's streams resampled on the tip clock.
+    t = mitpush_recording(pushjax.read_mitpush(path), _system(mu=0.4)).t
+    tau = t - (truth.t0_unix - 1.47e9)  # push time: the push starts after 0.2 s of rest
+    rng = np.random.default_rng(7)
+    v = 10.0 * np.array([math.sin(0.3), math.cos(0.3)])
+    v0 = 0.05 * v
+    accelerations = [(0.1, *((v - v0) / 0.1)), (0.6, 0.0, 0.0), (0.1, *(-v / 0.1))]
+    start = (0.0, -4.5 - R)
+    # The reference's finger path (piecewise-constant acceleration), held before and after.
+    pieces = maximal._segments(start, v0, accelerations, 0.8)
+    finger = np.empty((t.size, 2))
+    for k, tk in enumerate(np.clip(tau, 0.0, 0.8)):
+        t0, _, p0, q0, a = next(p for p in reversed(pieces) if p[0] <= tk)
+        finger[k] = p0 + q0 * (tk - t0) + 0.5 * a * (tk - t0) ** 2
+    pushing = tau >= 0.0
+    jitter = rng.uniform(-1e-3, 1e-3, t.size)
+    t_force = np.clip(tau + jitter, 0.0, 0.8)
+    # Sliding from rest relative to the finger (the slip starts positive, as pushjax's
+    # simulation of this push says, and the fixed-mode reference needs it nonzero).
+    ref = maximal.simulate_maximal(
+        SQUARE, 0, R, MU, MU_C, v0, accelerations, start, contact=U0,
+        normal_angle=math.pi / 2, slip=1e-6, t_eval=np.unique(np.concatenate([t_force[pushing],
+        tau[pushing]])), duration=0.8, rtol=1e-9, atol=1e-9, support_pressure=BETA,
     )  # fmt: skip
-    rec = pushjax.synthetic_recording(system, push, x0, 0.6, sensor, 300.0,
-                                      jax.random.PRNGKey(1), rate=250.0)  # fmt: skip
-    csv = tmp_path / "push.csv"
-    pushjax.write_recording(csv, rec)
-    scenario = tmp_path / "s.toml"
-    scenario.write_text(SCENARIO.replace("mass = 837.4", "mass = 100.0").replace(
-        "radius = 0.475", "radius = 1.0").replace("support = 0.4", "support = 0.3").replace(
-        "contact = 0.15", "contact = 0.0"))  # fmt: skip
-    out = tmp_path / "out"
-    argv = ["estimate", str(scenario), str(csv), "--fit", "u0", "--sensor", str(calibration)]
-    assert main([*argv, "--out", str(out)]) == 0
-    result = json.loads((out / "push" / "estimate.json").read_text())
-    assert "score" not in result
-    assert abs(result["u0"] - 1.0) < 3 * result["u0_stderr"] + 1e-3
+    assert ref.event == "stick" and ref.end_time > 0.75  # slid past the window's end (0.71 s)
+    body = maximal.body_geometry(SQUARE, 0)
+    at = {float(x): i for i, x in enumerate(ref.t)}
+    force = np.zeros((t.size, 2))  # dyn, on the finger: -m (f_n n̂ + f_t T̂)
+    for k in np.flatnonzero(pushing):
+        i = at[float(t_force[k])]
+        if np.isfinite(ref.f_n[i]):
+            n = _rotation(ref.theta[i]) @ body.n_b
+            force[k] = -MASS * (ref.f_n[i] * n + ref.f_t[i] * np.array([-n[1], n[0]]))
+    vibration = 1.0 + 0.4 * np.sin(2 * math.pi * 14.0 * tau + 1.0)
+    bias = np.array(CALIBRATION["offset"]) + np.array([2000.0, -1500.0])
+    # raw = diag(k) R(δ)ᵀ f + b + noise, f the vibrating force (row vectors: f R(δ)).
+    body = (force * vibration[:, None]) @ _rotation(CALIBRATION["rotation"])
+    raw = np.array(CALIBRATION["gain"]) * body + bias + 5000.0 * rng.standard_normal(force.shape)
+    csv = tmp / "independent.csv"
+    pushjax.write_recording(csv, pushjax.Recording(t, finger, raw))
+    calibration = tmp / "calibration.json"
+    calibration.write_text(json.dumps({"offset": CALIBRATION["offset"], "rotation_deg":
+        math.degrees(CALIBRATION["rotation"]), "gain": CALIBRATION["gain"]}))  # fmt: skip
+    scenario = tmp / "rect1.toml"
+    scenario.write_text(SCENARIO)
+    true_pose = {float(x): (ref.x[i], ref.y[i], ref.theta[i], ref.u[i]) for x, i in at.items()}
+    return scenario, csv, calibration, t, tau, true_pose, bias
+
+
+def test_pushjax_csv_recording(independent, known_edge, mit):
+    """A pushjax CSV of the independent simulation above, read through a calibrated
+    sensor (`--sensor calibration.json`, as `pushjax calibrate` writes it): the fit
+    compiles no fit program, and u0, the pose along the window, μ and the bias agree
+    with the reference's truth."""
+    scenario, csv, calibration, t, tau, true_pose, bias = independent
+    out = csv.parent / "out"
+    code, _, compiled = _estimate([str(scenario), str(csv), "--fit", "u0,mu,bias", "--sensor",
+                                   str(calibration), "--out", str(out)])  # fmt: skip
+    assert code == 0
+    assert not _fit_programs(compiled), compiled
+    result = json.loads((out / "independent" / "estimate.json").read_text())
+    assert "score" not in result and result["status"] == ["ok"]
+    rows = np.genfromtxt(out / "independent" / "trajectory.csv", delimiter=",", names=True)
+    # The rows' samples of the CSV (`rows["t"]` is its clock, t).
+    k = np.searchsorted(t, rows["t"] - 1e-9)
+    assert np.allclose(t[k], rows["t"], rtol=0, atol=1e-9)
+    truth = np.array([true_pose[float(x)] for x in tau[k]])
+    # The estimator cannot follow the unmodelled effects, so its error may grow by their
+    # size: the pose difference between the reference (β = 0.3) and pushjax's own
+    # simulation of the same push and start (β = 0, `mit`'s truth), i.e. what the best
+    # fit of the model with the true parameters would still miss. The bounds are that
+    # plus the known-edge accuracy (`POSITION_TOL`, `YAW_TOL_DEG`).
+    _, _, _, model = mit
+    model_path = _true_centroid(model, model.t0_unix + tau[k])
+    effect = np.hypot(*(truth[:, :2] - model_path[:, :2]).T)
+    dp = np.hypot(rows["x"] - truth[:, 0], rows["y"] - truth[:, 1])
+    assert np.all(dp < effect + POSITION_TOL), (dp.max(), effect.max())
+    yaw_effect = math.degrees(abs(truth[-1, 2] - model_path[-1, 2]))
+    assert math.degrees(abs(rows["theta"][-1] - truth[-1, 2])) < yaw_effect + YAW_TOL_DEG
+    # u0, in its standard error here (0.13 cm: with exact finger positions the Laplace
+    # covariance is regular, unlike `known_edge`'s), plus the effect on u at the start.
+    u_model = np.interp(tau[k[0]], np.asarray(model.trajectory.t), np.asarray(model.trajectory.u))
+    u_effect = abs(truth[0, 3] - u_model)
+    assert abs(result["u0"] - truth[0, 3]) < u_effect + K_SE * result["u0_stderr"], result["u0"]
+    # The support pressure does not change the friction force of a translating object
+    # (μ m g whatever the pressure), only its moment, and the bias comes from the still
+    # samples the reference leaves untouched: both in `K_SE` standard errors.
+    for name, true in (("mu", MU), ("bias_x", bias[0]), ("bias_y", bias[1])):
+        value, se = result["params"][name]["value"], result["params"][name]["stderr"]
+        assert abs(value - true) < K_SE * se, (name, value, se)
 
 
 def _one_error_line(capsys):

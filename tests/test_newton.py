@@ -206,14 +206,53 @@ def test_rejects_bad_settings():
     )
 
 
+#: The window-fit test's plant: `pushjax.simulate` (events, its own adaptive solve,
+#: rtol = atol = 1e-12) at the estimator's sample times, t = 0 .. 0.15 s at 2000 Hz.
+WINDOW_START, WINDOW_SAMPLES, WINDOW_RECORD = 100, 200, 301
+WARM_START_OFFSET = np.array([0.0, 0.1, 0.1, 0.1])  # cm, cm, rad/s, cm/s
+
+
+def _plant_states(x0):
+    system = _system("frictionless")
+    traj = pushjax.simulate(system, PUSH, jnp.asarray(x0), (WINDOW_RECORD - 1) / 2000.0,
+                            num_samples=WINDOW_RECORD, rtol=1e-12, atol=1e-12)  # fmt: skip
+    return np.stack([traj.s, traj.u, traj.omega, traj.v_T], axis=1)
+
+
+@functools.cache
+def _window_sensitivity():
+    """The plant's record and, by central differences of `pushjax.simulate` in the
+    initial state x₀ (independent of the estimator and its Jacobian), the window's
+    output Jacobian J = ∂s(t_j..t_{j+W})/∂x₀ and Φ = ∂x(t_{j+W})/∂x₀.
+
+    Returns `(states, gain)` with gain_k = ‖row k of Φ J⁺‖₂: to first order an error
+    Δx at the window's end that changes the window's outputs by Δr has
+    |Δx_k| <= gain_k ‖Δr‖₂ (Cauchy–Schwarz on Δx = Φ J⁺ Δr, J of full column rank;
+    Φ J⁺ does not depend on where the state is parametrised, since ∂x_j/∂x₀ is
+    invertible). h = 1e-5: the solve's 1e-12 over h is 1e-7 per entry, the truncation
+    ~h² smaller still."""
+    system = _system("frictionless")
+    x0 = np.asarray(pushjax.initial_state(system, PUSH, 0.5, math.pi / 2))
+    states = _plant_states(x0)
+    j, w, h = WINDOW_START, WINDOW_SAMPLES, 1e-5
+    cols = [(_plant_states(x0 + h * e) - _plant_states(x0 - h * e)) / (2 * h) for e in np.eye(4)]
+    J = np.stack([c[j : j + w + 1, 0] for c in cols], axis=1)
+    Phi = np.stack([c[j + w] for c in cols], axis=1)
+    sigma = np.linalg.svd(J, compute_uv=False)
+    assert 0 < sigma[-1] < 1e-3 * sigma[-2]  # the flat v_T direction (measured 1.3e-4)
+    return states, np.linalg.norm(Phi @ np.linalg.pinv(J), axis=1)
+
+
 @pytest.mark.parametrize("solver", ["projected", "optimistix"])
 def test_window_fit_recovers_the_simulated_state(solver):
     """One window of exact contact samples from `pushjax.simulate` (not the estimator's
     own window solve), fitted from a warm-start-sized guess (0.1 cm, 0.1 rad/s, 0.1
-    cm/s off): the state at the window's end is the simulated one, with either solver.
-    The bounds follow the window's conditioning: over 0.1 s the cost valley is very
-    flat along v_T (measured after 20 steps: |Δv_T| 7e-3 projected, 1e-4 optimistix;
-    after 2 steps the projected steps are far ahead, 2e-4 against 2e-2 in u)."""
+    cm/s off): the state at the window's end is the simulated one, with either solver,
+    as closely as the fit's own residual allows.
+
+    Over 0.1 s the window's Jacobian has singular values ~15, 0.5, 0.02 and 2e-6 (the
+    flat v_T direction), so a residual ‖r̂‖ leaves the end state determined only to
+    gain_k ‖r̂‖ (`_window_sensitivity`): 0.2, 10, 13 and 120 times ‖r̂‖ in s, u, ω, v_T."""
     system = _system("frictionless")
     est = NewtonEstimator(
         system,
@@ -225,24 +264,29 @@ def test_window_fit_recovers_the_simulated_state(solver):
         rtol=1e-11,
         atol=1e-11,
     )
-    x0 = pushjax.initial_state(system, PUSH, 0.5, math.pi / 2)
-    n = 301  # t = 0 .. 0.15 s at 2000 Hz, the estimator's sample times
-    traj = pushjax.simulate(
-        system, PUSH, x0, (n - 1) / 2000.0, num_samples=n, rtol=1e-12, atol=1e-12
-    )
-    states = np.stack([traj.s, traj.u, traj.omega, traj.v_T], axis=1)
-    j, w = 100, est.window
-    guess = jnp.asarray(states[j] + np.array([0.0, 0.1, 0.1, 0.1]))
+    states, gain = _window_sensitivity()
+    j, w = WINDOW_START, est.window
+    assert w == WINDOW_SAMPLES
+    guess = jnp.asarray(states[j] + WARM_START_OFFSET)
     state = pushjax.newton_init(est, guess)._replace(index=jnp.asarray(j, jnp.int32))
-    window = jnp.asarray(traj.s[j : j + w + 1])
+    window = jnp.asarray(states[j : j + w + 1, 0])
     new, _ = jax.jit(lambda st, s: pushjax.newton_step(est, st, s, jnp.ones(w + 1, bool)))(
         state, window
     )
-    err = np.abs(np.asarray(new.estimate) - states[j + w])
     assert int(new.status) == NewtonStatus.OK
-    # Noise-free samples: the RMS misfit (cm) left is that of the flat v_T direction.
-    assert float(new.cost) < 3e-6, (solver, float(new.cost))
-    assert np.all(err < [1e-5, 1e-3, 1e-3, 1e-2]), (solver, err)
+    err = np.abs(np.asarray(new.estimate) - states[j + w])
+    # ‖Δr‖ <= ‖r̂‖ + ‖r*‖: the fit's residual (RMS cost × √(W + 1)) and that of the true
+    # start, the two solves' disagreement (rtol 1e-11 and 1e-12 on s ~ 1.6 cm, 2e-11 cm
+    # a sample). Factor 4 over the first-order bound: the valley curves along v_T, and
+    # the measured errors are up to 2.7 times the linear bound (projected, whose steps
+    # stop ~20x further up the valley than optimistix's) and 1.0 times (optimistix).
+    residual = float(new.cost) * math.sqrt(w + 1) + 2e-11 * math.sqrt(w + 1)
+    assert np.all(err <= 4 * gain * residual), (solver, err, gain * residual)
+    # And the fit learned from the window: it removes at least 90% of the warm-start
+    # offset (0.1 in u, ω and v_T) from the end state, whose error the guess would
+    # leave of that order (the first-order bound alone passes a fit that never moved,
+    # if its residual is large). Measured: 93% (projected, v_T) to 99.99%.
+    assert np.all(err[1:] < 0.1 * WARM_START_OFFSET[1:]), (solver, err)
 
 
 def test_rejects_unknown_solver():
