@@ -1,31 +1,46 @@
-"""On-line use of the maximum-likelihood estimator (`pushjax.mle_estimate`), against
-the all-samples fit (`pushjax.mle_fit`, an independent solve on the same readings).
+"""On-line use of the maximum-likelihood estimator (`pushjax.mle_estimate`).
 
-- Refit updates: causal, and the last update equals the all-samples fit.
-- Linearised updates: causal, within 1% of a standard error of the fit; in Coulomb
-  contact, on exact readings, at the simulator's truth; a NaN reading or a starved
-  solve gives a status, never a NaN.
+- Linearised updates, against the truth: over seeds, two-sided coverage of the last
+  update's intervals of s₀, u₀ and of the final state (`check_coverage`); in Coulomb
+  contact, on exact readings, the simulator's truth.
+- Both modes: causal (readings after a sample leave the estimates before it alone); a
+  NaN reading or a starved solve gives a status, never a NaN.
+- Consistency with the all-samples fit (`pushjax.mle_fit`), which is *not* independent:
+  the refit's last update is the same restart as `mle_fit` (`_restart`, with
+  `final_iterations`), so they must agree to round-off; the linearised mode ends one
+  Gauss–Newton step from its linearisation, on the same residuals, so it must agree to
+  a small fraction of a standard error. Their calibration against the truth is the
+  coverage here (linearised) and in `test_mle.py` (`mle_fit`).
 - The on-line edge bank reports the true edge and the known edge's estimates.
 """
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
 
 import pushjax
-from tests.mle_cases import PUSH
+from tests.mle_cases import DURATION, PUSH, U0_RANGE, batch_readings, check_coverage
 from tests.mle_cases import readings as _readings
+
+#: One compiled program per estimator setting (the estimator is a traced argument).
+_fit = eqx.filter_jit(pushjax.mle_fit)
+_estimate = eqx.filter_jit(pushjax.mle_estimate)
+_estimates = eqx.filter_jit(jax.vmap(pushjax.mle_estimate, in_axes=(None, 0, None)))
+
+#: Coverage trials of the linearised mode (`check_coverage`, as in `test_mle.py`).
+NUM_TRIALS = 128
 
 
 @pytest.fixture(scope="module")
 def rolling():
-    """Rolling contact, 0.12 s of readings (σ = 0.5°), a start 2 cm off in u₀, and the
-    all-samples fit from it (the refit's `update_interval` plays no part in a fit)."""
+    """Rolling contact, `DURATION` s of readings (σ = 0.5°), a start 2 cm off in u₀, and
+    the all-samples fit from it (the refit's `update_interval` plays no part in a fit)."""
     system = pushjax.table1_system("rolling")
-    x0, _, data = _readings(system, -0.7, 0.12, 0.5, jax.random.PRNGKey(2))
+    x0, _, data = _readings(system, -0.7, DURATION, 0.5, jax.random.PRNGKey(2))
     guess = jnp.array([x0[0], 1.5, 0.0])
-    fit = jax.jit(lambda d: pushjax.mle_fit(pushjax.MLEEstimator(system, PUSH), d, guess))(data)
+    fit = _fit(pushjax.MLEEstimator(system, PUSH), data, guess)
     return system, data, guess, fit
 
 
@@ -34,15 +49,15 @@ def test_linearised_online_updates_coulomb_contact():
     events; the true push sticks throughout) updated on-line by linearisation, on exact
     readings: no failure, finite intervals, and the last estimate at the simulator's
     truth (the fit's own error, ~1e-8 cm here, is far below the solver tolerances'
-    1e-6). With noise, the rolling test below compares with the all-samples fit."""
+    1e-6)."""
     system = pushjax.PushSystem(
         pushjax.PAPER_HEPTAGON, finger_radius=1.0, support_mu=0.3, contact_mu=0.3
     )
-    x0, traj, data = _readings(system, 0.6, 0.15, 0.0, None)
-    est = pushjax.MLEEstimator(system, PUSH, update_interval=0.025, online="linearised")
+    x0, traj, data = _readings(system, 0.6, DURATION, 0.0, None)
+    est = pushjax.MLEEstimator(system, PUSH, update_interval=0.05, online="linearised")
     assert est.contact == "coulomb"
     guess = x0.at[1].set(1.5)
-    run = jax.jit(lambda d: pushjax.mle_estimate(est, d, guess))(data)
+    run = _estimate(est, data, guess)
     assert int(run.status) == 0
     assert bool(jnp.all(jnp.isfinite(run.states)))
     # The last update's intervals (before the first update the std is inf: no data).
@@ -61,8 +76,8 @@ def test_online_edge_bank_reports_the_true_edge_and_its_estimates():
     bank = pushjax.MLEEstimator(base, push, edges=(2, 0), update_interval=0.1)
     known = pushjax.MLEEstimator(base, push, update_interval=0.1)
     start = jnp.full(4, jnp.nan)
-    run = jax.jit(lambda d: pushjax.mle_estimate(bank, d, start))(data)
-    alone = jax.jit(lambda d: pushjax.mle_estimate(known, d, start))(data)
+    run = _estimate(bank, data, start)
+    alone = _estimate(known, data, start)
     assert int(run.edge) == 0
     probs = np.asarray(run.details.edge_probabilities)
     assert probs[1] > 0.9 and abs(probs.sum() - 1) < 1e-12
@@ -71,54 +86,73 @@ def test_online_edge_bank_reports_the_true_edge_and_its_estimates():
 
 
 def test_online_estimates_are_causal_and_end_at_the_full_fit(rolling):
+    """Refit updates: the last update is `mle_fit`'s restart on the same samples (a
+    consistency check, shared code: equal to 1e-6 cm and 1e-4 relative in the std);
+    and causal."""
     system, data, guess, fit = rolling
     est = pushjax.MLEEstimator(system, PUSH, update_interval=0.02)
-    online = jax.jit(lambda d: pushjax.mle_estimate(est, d, guess))  # compiled once
-    run = online(data)
+    run = _estimate(est, data, guess)
     assert int(run.status) == 0
     np.testing.assert_allclose(run.states[-1], fit.states[-1], atol=1e-6)
     np.testing.assert_allclose(run.std[-1], fit.states_std[-1], rtol=1e-4)
     # Changing the readings after sample 100 leaves the estimates up to sample 99 alone
     # (the update at 80 predicts to 119; samples 80..99 come from it).
     later = data._replace(s=data.s.at[100:].add(0.3))
-    run2 = online(later)
+    run2 = _estimate(est, later, guess)
     np.testing.assert_array_equal(run.states[:100], run2.states[:100])
     assert not np.allclose(run.states[-1], run2.states[-1])
 
 
 def test_linearised_online_is_causal_ends_near_the_full_fit_and_reports_failures(rolling):
     """`online="linearised"` on the readings of the refit test above: the last estimate
-    is one Gauss–Newton step from an estimate linearised at the second update, so it
-    equals the all-samples fit (an independent solve: `mle_fit`'s restart and 20 LM
-    steps) to well below its standard error; its intervals are the fit's; the estimates are
-    causal; a NaN reading spoils only the updates from its sample on; and starved
-    solves give a status, never a NaN."""
+    is one Gauss–Newton step from an estimate linearised at the second update, on the
+    same residuals as the all-samples fit (not an independent solve: a consistency
+    check, to 1% of a standard error); the estimates are causal; a NaN reading spoils
+    only the updates from its sample on; and starved solves give a status, never a
+    NaN. Its agreement with the truth: `test_linearised_intervals_cover_the_truth`."""
     system, data, guess, fit = rolling
-
-    def run_with(**options):
-        est = pushjax.MLEEstimator(
-            system, PUSH, update_interval=0.02, online="linearised", **options
-        )
-        return jax.jit(lambda d: pushjax.mle_estimate(est, d, guess))
-
-    online = run_with()  # compiled once for the three data sets
-    run = online(data)
+    est = pushjax.MLEEstimator(system, PUSH, update_interval=0.02, online="linearised")
+    run = _estimate(est, data, guess)
     assert int(run.status) == 0
     std = np.asarray(fit.states_std[-1])
-    # Within 1% of a standard error (a GN step from 0.04 s of data: 0.2% here).
+    # Within 1% of a standard error (a GN step from 0.04 s of data: 0.2% at 0.12 s).
     assert np.all(np.abs(np.asarray(run.states[-1] - fit.states[-1])) < 1e-2 * std)
     np.testing.assert_allclose(run.std[-1], fit.states_std[-1], rtol=1e-2)
     theta_std = np.asarray(fit.theta_std)
     assert np.all(np.abs(np.asarray(run.details.theta - fit.theta)) < 1e-2 * theta_std)
     # Readings changed after sample 100 leave the estimates up to sample 99 alone.
-    later = online(data._replace(s=data.s.at[100:].add(0.3)))
+    later = _estimate(est, data._replace(s=data.s.at[100:].add(0.3)), guess)
     np.testing.assert_array_equal(run.states[:100], later.states[:100])
     assert not np.allclose(run.states[-1], later.states[-1])
     # A NaN reading at sample 150 (update 3 covers 120..159): earlier updates stand.
-    bad = online(data._replace(s=data.s.at[150].set(jnp.nan)))
+    bad = _estimate(est, data._replace(s=data.s.at[150].set(jnp.nan)), guess)
     np.testing.assert_array_equal(run.states[:120], bad.states[:120])
     assert int(bad.flags) & int(pushjax.MLEStatus.FAILED)
     assert bool(jnp.all(jnp.isfinite(bad.states)))
-    starved = run_with(max_steps=2)(data)
+    starved_est = pushjax.MLEEstimator(
+        system, PUSH, update_interval=0.02, online="linearised", max_steps=2
+    )
+    starved = _estimate(starved_est, data, guess)
     assert int(starved.status) & int(pushjax.EstimatorStatus.FAILED)
     assert bool(jnp.all(jnp.isfinite(starved.states)))
+
+
+def test_linearised_intervals_cover_the_truth():
+    """The linearised mode's last update against the simulator's truth over
+    `NUM_TRIALS` seeds (rolling contact, σ = 0.5°, u₀ evenly on `U0_RANGE`, started at
+    rest mid-edge): two-sided coverage at 95% and 50% (`check_coverage`: intervals
+    1.5x too wide fail each count at 50% with probability 0.90, 1/1.5x too narrow at
+    95% with 0.98) of θ = (s₀, u₀) with `details.theta_std`, and of the final state
+    (s, u, ω, v_T) with `std[-1]`."""
+    system = pushjax.table1_system("rolling")
+    u0s = np.linspace(*U0_RANGE, NUM_TRIALS)
+    x0s, final, data = batch_readings(system, u0s, DURATION, 0.5, jax.random.PRNGKey(21))
+    est = pushjax.MLEEstimator(system, PUSH, update_interval=0.02, online="linearised")
+    runs = _estimates(est, data, jnp.full(4, jnp.nan))
+    assert np.all(np.asarray(runs.status) == 0), np.asarray(runs.flags)
+    z = (np.asarray(runs.details.theta) - np.asarray(x0s[:, :2])) / np.asarray(
+        runs.details.theta_std
+    )
+    check_coverage(z, ("s0", "u0"), "linearised theta")
+    z_end = (np.asarray(runs.states[:, -1]) - final) / np.asarray(runs.std[:, -1])
+    check_coverage(z_end, ("s", "u", "omega", "v_T"), "linearised final state")
