@@ -1,8 +1,17 @@
-"""Shared CI-sized calibration cases (one compiled simulation serves every test).
+"""Shared CI-sized calibration cases, all of one shape, so that one program serves them.
 
 Every recording here has 201 samples (0.5 s at 400 Hz) and at most 4 acceleration
-segments, so `pushjax.synthetic_recording`, `pushjax.calibrate` and the `record` /
-`calibrate` commands all reuse one compiled simulation per test session.
+segments (pushes are padded to a multiple of 4), so `pushjax.synthetic_recording`,
+`pushjax.calibrate` and the `record` / `calibrate` commands all run the same jitted
+simulation (`_model_forces`, one push at a time on CPU, at the default rtol = atol =
+1e-10). Within a test module it is traced and compiled once. The in-memory caches are
+emptied after every module (`jax.clear_caches` in conftest.py), so each module that
+uses it traces it again; the compiled program itself is then loaded from the run's
+persistent compilation cache (conftest.py) when another module, or another xdist
+worker, has written it already, or on a later run of the same checkout, and compiled
+again otherwise (a fresh clone, or two workers reaching it at the same time).
+`clean_recordings` is cached per process (`functools.cache`): the NumPy recordings,
+not the program.
 """
 
 from __future__ import annotations

@@ -14,6 +14,7 @@ from tests import calibration_cases as cases
 _reading = jax.jit(jax.vmap(pushjax.sensor_reading, in_axes=(None, 0)))
 _force = jax.jit(jax.vmap(pushjax.sensor_force, in_axes=(None, 0)))
 _angle = jax.jit(jax.vmap(pushjax.contact_angle, in_axes=(None, 0, 0)))
+_finger_force = jax.jit(jax.vmap(pushjax.finger_force, in_axes=(None, 0, 0, 0)))
 
 
 def _random_sensor(rng):
@@ -99,54 +100,39 @@ def test_sensor_validation_names_the_field(kwargs, message):
         pushjax.ForceSensor(**kwargs)
 
 
+def _simulated_readings(system, push, x0):
+    """`pushjax.simulate` of the push on the recording grid (`cases.DURATION` at
+    `cases.RATE`, 201 samples) and the ideal sensor's readings (zero offsets, unit
+    gains, no noise) of the simulated force on the finger.
+
+    The sensor model and `finger_force` applied to a plain `simulate`, not
+    `synthetic_recording`, whose simulation also carries the derivative in u0 for the
+    calibration: its compile is about three times as long (455 s against 153 s on a
+    busy machine, no cache), and `test_calibration.py` tests it."""
+    n = int(round(cases.DURATION * cases.RATE)) + 1
+    traj = pushjax.simulate(system, push, x0, cases.DURATION, num_samples=n)
+    assert int(traj.outcome) == pushjax.Outcome.COMPLETED and bool(np.all(traj.valid))
+    force = _finger_force(system, traj.s, traj.f_n, traj.f_t)
+    return traj, np.asarray(_reading(pushjax.ForceSensor(), force))
+
+
 def test_sensor_round_trip_angle_equals_s_over_r():
     """Sensor model → angle, zero offsets, frictionless push: the angle is exactly s/r.
 
     (The second half of the round trip, angle → observer, is in
     `test_sensor_round_trip_through_the_observer`.)
     """
-    rec = cases.clean_recordings()[0]  # warms the shared compiled simulation
-    del rec
     system = cases.system()
     velocity, segments, u0 = cases.PUSHES[0]
     push = pushjax.Push(velocity, segments)
     x0 = pushjax.initial_state(system, push, u0, cases.NORMAL_ANGLE)
-    clean = _noise_free_recording(system, push, x0)
-    s = _simulated_states(system, push, x0)[:, 0]
+    traj, raw = _simulated_readings(system, push, x0)
+    s = np.asarray(traj.s)
     r = float(system.finger_radius)
-    phi = _angle(pushjax.ForceSensor(), jnp.asarray(clean.raw), jnp.asarray(s / r))
+    assert np.all(np.asarray(traj.f_n) > 0)  # pushing: the force has a direction
+    phi = _angle(pushjax.ForceSensor(), jnp.asarray(raw), jnp.asarray(s / r))
     np.testing.assert_allclose(phi, s / r, atol=1e-12)  # round-off, as above
     assert np.ptp(s / r) > 0.1  # the contact really moves on the finger
-
-
-def _noise_free_recording(system, push, x0):
-    """A recording with the ideal sensor (zero offsets, unit gains) and no noise."""
-    return pushjax.synthetic_recording(
-        system,
-        push,
-        x0,
-        cases.DURATION,
-        pushjax.ForceSensor(),
-        0.0,
-        jax.random.key(0),
-        rate=cases.RATE,
-    )
-
-
-def _simulated_states(system, push, x0):
-    """`(N, 4)` states on the recording grid, from the compiled model the recording used."""
-    from pushjax._calibration._calibrate import _Item, _segment_count, _simulate_items
-    from pushjax._sensing._finger_path import canonical_push, pad_push
-
-    n = int(round(cases.DURATION * cases.RATE)) + 1
-    t = np.asarray(jnp.linspace(0.0, cases.DURATION, n))
-    push = canonical_push(push, t)
-    push = pad_push(push, _segment_count([push]))
-    x0 = np.asarray(x0)
-    (res,) = _simulate_items(
-        system, [_Item(push, x0[[0, 2, 3]], cases.DURATION, n)], x0[[1]], 1, 1e-10, 1e-10
-    )
-    return np.asarray(res.state)
 
 
 @pytest.mark.slow
@@ -167,17 +153,17 @@ def test_sensor_round_trip_through_the_observer():
     velocity, segments, u0 = cases.PUSHES[1]
     push = pushjax.Push(velocity, segments)
     x0 = pushjax.initial_state(system, push, u0, cases.NORMAL_ANGLE)
-    clean = _noise_free_recording(system, push, x0)
+    traj, raw = _simulated_readings(system, push, x0)
     r = float(system.finger_radius)
-    states = _simulated_states(system, push, x0)
-    s_exact, u_exact = states[:, 0], states[:, 1]
-    reference = jnp.full(clean.num_samples, float(x0[0]) / r)
-    s_sensor = r * np.asarray(_angle(pushjax.ForceSensor(), jnp.asarray(clean.raw), reference))
+    s_exact, u_exact = np.asarray(traj.s), np.asarray(traj.u)
+    reference = jnp.full(s_exact.size, float(x0[0]) / r)
+    s_sensor = r * np.asarray(_angle(pushjax.ForceSensor(), jnp.asarray(raw), reference))
     np.testing.assert_allclose(s_sensor, s_exact, rtol=0, atol=1e-12)  # round-off, ~1e-15
-    push = pushjax.canonical_push(push, clean.t)
+    t = np.asarray(traj.t)
+    push = pushjax.canonical_push(push, t)
     observer = pushjax.GHOObserver(system, push, lam=10.0, inverse="damped")
-    ts = jnp.asarray(clean.t)
-    dt = float(clean.t[1] - clean.t[0]) / 4
+    ts = jnp.asarray(t)
+    dt = float(t[1] - t[0]) / 4
 
     @jax.jit
     @jax.vmap
@@ -194,7 +180,7 @@ def test_sensor_round_trip_through_the_observer():
             jnp.asarray(x0).at[1].add(0.3),
             saveat=diffrax.SaveAt(ts=ts),
             stepsize_controller=diffrax.ConstantStepSize(),
-            max_steps=4 * clean.num_samples + 8,
+            max_steps=4 * t.size + 8,
             throw=False,
         )
         return sol.ys, sol.result == diffrax.RESULTS.successful

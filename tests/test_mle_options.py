@@ -1,6 +1,8 @@
 """The maximum-likelihood estimator's options for real recordings: Coulomb contact,
 robust losses, a measurement of the force offsets, and unit-free singularity tests.
-Construction-time checks and closed forms only; the fits run in test_estimate.py."""
+Construction-time checks and closed forms, and one small fit (the support-pressure
+share from exact force readings: one simulation and one `mle_fit` compiled); the
+other fits, on recordings, run in test_estimate.py."""
 
 import math
 

@@ -2,16 +2,19 @@
 
 `pushjax.TABLE1_HEPTAGON` claims (its docstring) that `random_heptagon` made it from
 seed 0 at candidate index 0, that it is a convex 7-gon with edge 0 at least 6 cm long,
-and that on Table 1's trials its plant stays valid in the counts below. The counts are
-recomputed here through the public per-trial path (`pushjax.plant_record`, vmapped
-over the trials of one system), not through the search's code, which vmaps over
-stacked systems (`pushjax.table1_plant_counts`; its counts are those stated, and
-`benchmarks/polygon_search.py` checks it against this path side by side: its
-compilation alone would take about as long as this file's tests).
+and that on Table 1's trials its plant stays valid in 30, 30, 30, 30, 30, 29 of 30
+trials per row (at least 28, the search's criterion), against 30, 8, 29, 28, 2, 6 for
+`PAPER_HEPTAGON`.
 
-The same per-trial path ends each push at the first of its validity conditions to
-fail; on the paper's heptagon most pushes leave the edge or separate, and those
-outcomes and times are checked against `pushjax.simulate` (root-found events).
+Those counts are checked here against `pushjax.simulate` (through `simulate_batch`,
+one push from the 30 initial states of a row): the event-driven simulator, with mode
+switching and its events located by root finding, a solve independent of the per-trial
+plant path (`pushjax.plant_record`, which has no root finder and ends a push at the
+end of the step in which a validity condition fails). Every trial of every row, on both
+polygons, must end the same way in both, and at the same time to within a step. The
+search's own code (`pushjax.table1_plant_counts`, vmapped over stacked systems) is not
+run: its compilation alone would take about as long as this file's tests;
+`benchmarks/polygon_search.py` checks it against the per-trial path side by side.
 """
 
 import math
@@ -25,9 +28,13 @@ import pushjax
 from pushjax import PAPER_HEPTAGON, PAPER_TABLE1, TABLE1_HEPTAGON, PlantOutcome
 
 SEED, INDEX = 0, 0
-# Plant-valid trials (of 30) per row of PAPER_TABLE1, as the docstring states them.
-TABLE1_COUNTS = [30, 30, 30, 30, 30, 29]
-PAPER_COUNTS = [30, 8, 29, 28, 2, 6]
+# Plant-valid trials (of 30) per row of PAPER_TABLE1, as TABLE1_HEPTAGON's docstring
+# states them: the claim under test, checked against `pushjax.simulate`.
+CLAIMED_COUNTS = {
+    "TABLE1_HEPTAGON": [30, 30, 30, 30, 30, 29],
+    "PAPER_HEPTAGON": [30, 8, 29, 28, 2, 6],
+}
+POLYGONS = {"TABLE1_HEPTAGON": TABLE1_HEPTAGON, "PAPER_HEPTAGON": PAPER_HEPTAGON}
 
 
 def _turns(v):
@@ -93,27 +100,62 @@ def _row(vertices, i):
     return config, trials
 
 
-def _plant_counts(vertices):
-    """Plant-valid trials per row, one system at a time, through `plant_record`."""
-    counts = []
-    for i in range(len(PAPER_TABLE1)):
-        outcome = _records(*_row(vertices, i)).outcome
-        counts.append(int(np.sum(np.asarray(outcome) == PlantOutcome.COMPLETED)))
-    return counts
-
-
 @jax.jit
 def _records(config, trials):
     return jax.vmap(lambda trial: pushjax.plant_record(config, trial))(trials)
 
 
+@pytest.fixture(scope="module")
+def outcomes():
+    """Per polygon and row: the plant's records of the 30 trials, and `pushjax.simulate`
+    of the same push from the same initial states (the plant's state at t = 0, with
+    v_T from no slip in rolling contact). Two compilations of the plant (one per contact
+    type) and one of the simulation, shared by all 12 rows."""
+    found = {}
+    for name, vertices in POLYGONS.items():
+        for i in range(len(PAPER_TABLE1)):
+            config, trials = _row(vertices, i)
+            record = jax.tree.map(np.asarray, _records(config, trials))
+            push = jax.tree.map(lambda a: a[0], trials.push)  # one push per row
+            traj = pushjax.simulate_batch(
+                config.system, push, record.states[:, 0], config.duration, num_samples=2
+            )
+            found[name, i] = (record, jax.tree.map(np.asarray, traj))
+    return found
+
+
 @pytest.mark.slow
-def test_plant_counts_meet_the_criteria_and_match_the_search():
-    """Two compilations (one per contact type), shared by both polygons."""
-    table1 = _plant_counts(TABLE1_HEPTAGON)
-    assert min(table1) >= 28
-    assert table1 == TABLE1_COUNTS
-    assert _plant_counts(PAPER_HEPTAGON) == PAPER_COUNTS
+@pytest.mark.parametrize("name", list(POLYGONS))
+def test_plant_ends_as_the_simulation_does(outcomes, name):
+    """Each trial's plant ends as `pushjax.simulate` of the same push and initial state
+    does: the same outcome, and at the end of the step in which the simulation's event
+    falls (the plant has no root finder; its steps are a few ms)."""
+    for i in range(len(PAPER_TABLE1)):
+        record, traj = outcomes[name, i]
+        plant = [PlantOutcome(int(o)).name for o in record.outcome]
+        simulated = [pushjax.Outcome(int(o)).name for o in traj.outcome]
+        assert plant == simulated, (name, i)
+        lag = record.end_time - traj.end_time
+        assert np.all(lag >= -1e-9) and np.all(lag < 0.02), (name, i, lag)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", list(POLYGONS))
+def test_plant_valid_counts_are_those_claimed(outcomes, name):
+    """The docstring's counts, from the simulation's outcomes (trials that ran the whole
+    push); on TABLE1_HEPTAGON they meet the search's criterion, 28 of 30 in every row."""
+    counts = [
+        int(np.sum(outcomes[name, i][1].outcome == pushjax.Outcome.COMPLETED))
+        for i in range(len(PAPER_TABLE1))
+    ]
+    assert counts == CLAIMED_COUNTS[name]
+    if name == "TABLE1_HEPTAGON":
+        assert min(counts) >= 28
+    else:
+        # The paper's heptagon: row 1 (frictionless) mostly leaves the edge, row 4
+        # (rolling) mostly separates, so the comparison above covers both events.
+        for i, ending in [(1, pushjax.Outcome.LEFT_EDGE), (4, pushjax.Outcome.SEPARATED)]:
+            assert np.sum(outcomes[name, i][1].outcome == ending) >= 20
 
 
 def test_stacked_trials_equal_one_system_trials():
@@ -130,27 +172,3 @@ def test_stacked_trials_equal_one_system_trials():
         one = pushjax.table1_trials(config, row, 30, key)
         for a, b in zip(jax.tree.leaves(one), jax.tree.leaves(both), strict=True):
             np.testing.assert_array_equal(np.asarray(a), np.asarray(b)[k])
-
-
-@pytest.mark.parametrize("i", [1, 4])
-def test_plant_ends_as_the_simulation_does(i):
-    """On the paper's heptagon, row 1 (frictionless) mostly leaves the edge and row 4
-    (rolling) mostly separates. Each trial's plant ends as `pushjax.simulate` of the
-    same push and initial state does (an independent solve: mode switching, the events
-    located by bisection): the same outcome, and at the end of the step in which the
-    simulation's event falls (the plant has no root finder; its steps are a few ms)."""
-    config, trials = _row(PAPER_HEPTAGON, i)
-    record = jax.tree.map(np.asarray, _records(config, trials))
-    outcomes, ends = [], []
-    for k in range(30):
-        push = jax.tree.map(lambda a, k=k: a[k], trials.push)
-        x0 = jnp.asarray(record.states[k, 0])
-        traj = pushjax.simulate(config.system, push, x0, config.duration, num_samples=2)
-        outcomes.append(pushjax.Outcome(int(traj.outcome)).name)
-        ends.append(float(traj.end_time))
-    names = [PlantOutcome(int(o)).name for o in record.outcome]
-    assert names == outcomes
-    ending = {1: "LEFT_EDGE", 4: "SEPARATED"}[i]
-    assert names.count(ending) >= 20
-    lag = record.end_time - np.array(ends)
-    assert np.all(lag >= -1e-9) and np.all(lag < 0.02), lag

@@ -2,7 +2,9 @@ r"""Simulation: no recompilation, batching, per-trial outcomes, analytic invaria
 
 Every simulation here shares one static configuration (a heptagon, pushes of two
 segments, `NUM_SAMPLES` samples, default tolerances), so `pushjax.simulate` compiles
-once for single trials and once for the vmapped batches (all of 6 lanes).
+once for single trials and once for the vmapped batches (all of 6 lanes), and
+`simulate_batch` once for its chunks of 2 on one device; the fresh process on 2 devices
+compiles only its sharded program, and is compared with the single runs of this one.
 
 The world frame has the contact normal n (finger centre → contact) pointing north,
 `phi = pi/2`, so `n = (0, 1)` and `T = J n = (-1, 0)`.
@@ -76,6 +78,12 @@ def system():
 @pytest.fixture(scope="module")
 def trials(system):
     """Named trials `(push, state0)`, each run alone once (`solo`) and in batches of 6."""
+    return _trials(system)
+
+
+def _trials(system):
+    """The named trials of `trials` (a function too: the sharded run's fresh process
+    builds the same states)."""
     u_hi = float(system.u_hi)
     good = pushjax.initial_state(system, ACCEL, 0.3, PHI)
 
@@ -282,35 +290,28 @@ _SHARDED = textwrap.dedent(
     import test_simulate_batch as t
     assert len(jax.devices()) == 2, jax.devices()
     system = t._system()
-    states = jnp.stack([
-        pushjax.initial_state(system, t.CONSTANT, u, t.PHI, None, w)
-        for u, w in [(-0.4, 0.5), (1.0, 0.0), (2.0, 0.0), (0.3, -0.2), (-0.5, 0.1)]
-    ])
-    run = lambda **kw: pushjax.simulate_batch(
-        system, t.CONSTANT, states, t.DURATION, num_samples=t.NUM_SAMPLES, **kw)
-    sharded = run(chunk=2)
-    vmapped = jax.jit(jax.vmap(lambda x: pushjax.simulate(
-        system, t.CONSTANT, x, t.DURATION, num_samples=t.NUM_SAMPLES)))(states)
-    diff = [np.max(np.abs(np.asarray(a, float) - np.asarray(b, float)))
-            for a, b in zip(jax.tree.leaves(sharded), jax.tree.leaves(vmapped))]
-    print(json.dumps({{
-        "shards": len(sharded.u.sharding.device_set),
-        "outcomes": [np.asarray(r.outcome).tolist() for r in (sharded, vmapped)],
-        "max_diff": float(max(diff)),
-    }}))
+    trials = t._trials(system)
+    states = jnp.stack([trials[name][1] for name in t.ONE_PUSH])
+    batch = pushjax.simulate_batch(
+        system, t.CONSTANT, states, t.DURATION, num_samples=t.NUM_SAMPLES, chunk=2)
+    doc = {{k: np.asarray(getattr(batch, k)).tolist() for k in type(batch).__dataclass_fields__}}
+    doc["shards"] = len(batch.u.sharding.device_set)
+    print(json.dumps(doc))
     """
 )
 
 
-def test_simulate_batch_sharded_over_two_devices_equals_vmap():
-    """On 2 CPU devices (a fresh process), 5 trials in chunks of 2 (2 chunks per device,
-    3 copies of padding) equal `jax.jit(jax.vmap(simulate))` of the same states."""
+def test_simulate_batch_sharded_over_two_devices_equals_solo_runs(system, trials, solo):
+    """On 2 CPU devices (a fresh process), the 5 trials of `ONE_PUSH` in chunks of 2
+    (2 chunks per device, 3 copies of padding) are split over both devices, and each
+    equals its solo run in this process, outcomes and all (the fresh process compiles
+    only the sharded program; the reference is the `solo` runs, computed already)."""
     doc = run_json(_SHARDED, devices=2)
-    assert doc["shards"] == 2
-    sharded, vmapped = doc["outcomes"]
-    assert sharded == vmapped
-    assert all(o == int(Outcome.COMPLETED) for o in vmapped)
-    assert doc["max_diff"] <= 1e-9
+    assert doc.pop("shards") == 2
+    one = solo[ONE_PUSH[0]]
+    batch = type(one)(**{k: np.asarray(v) for k, v in doc.items()})
+    assert batch.outcome.shape == (len(ONE_PUSH),)
+    _check_batch(system, trials, solo, ONE_PUSH, batch)
 
 
 def test_push_that_brings_the_object_to_rest(system):

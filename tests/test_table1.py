@@ -1,14 +1,23 @@
 """Observer trials end to end: zero gain, convergence rate, outcomes, sharding, the CLI.
 
-Compilation dominates, so the tests share one batch of 8 rolling trials (one compile),
-and the CLI test runs rolling rows with 2 trials each: again 8 trials, the same shapes
-and settings, so the same compiled function. The frictionless variant gets one batch
-of its own.
+Compilation dominates, so the tests share compiled programs. `run_trials` compiles one
+program per config (its static fields: contact, inverse, horizon, tolerances) and
+number of trials per block (on CPU, the batch itself when under 64 trials):
+
+- rolling, plain inverse, 8 trials: compiled by the first test, the CLI's
+  `table1 --contact rolling --trials 2` (4 rolling rows of 2), and reused by the
+  `rolling` fixture (8 trials) and by `table1(8)`'s rolling row in the concurrency test;
+- frictionless, plain, 8 trials: the `frictionless` fixture and the concurrency test's
+  frictionless row;
+- the vmapped blocks (`vectorize=True`), which are their own program;
+- `PAPER_HEPTAGON`, frictionless, damped inverse, 4 trials: one batch (`paper_damped`)
+  for the escaping estimate and the initial contact off the edge.
 """
 
 import json
 import math
 import textwrap
+import time
 
 import jax
 import jax.numpy as jnp
@@ -44,6 +53,61 @@ def rolling():
 @pytest.fixture(scope="module")
 def frictionless():
     return _batch("frictionless", 1)
+
+
+def _timed_cli(argv, capsys):
+    """`main(argv)` with `--json`: its document and the wall time the test measured."""
+    start = time.perf_counter()
+    rc = main([*argv, "--json"])
+    outer = time.perf_counter() - start
+    assert rc == 0
+    return json.loads(capsys.readouterr().out), outer
+
+
+def test_cli_table1_json_files_and_timing(tmp_path, capsys):
+    """`pushjax table1 --json`: rows, files, and a compile time that is the first call's.
+
+    The first test of the file, so its first call traces and compiles (or loads from
+    the persistent cache) the rolling program; the second, identical call finds it in
+    memory. `pushjax._cli._timing` claims that `compile_s` is the time spent tracing,
+    lowering and compiling and `run_s` the rest of `wall_s`, the time of the `table1`
+    call inside `main`. Checked against what the test measures itself: `wall_s` within
+    the time around `main`; the second call's rows equal the first's (the same trials);
+    its `compile_s` next to nothing; and the first call's extra time is compiling.
+    """
+    argv = ["table1", "--contact", "rolling", "--trials", "2"]
+    first, outer1 = _timed_cli([*argv, "--out", str(tmp_path)], capsys)
+    second, outer2 = _timed_cli(argv, capsys)
+    assert len(first["rows"]) == 4
+    keys = {"contact", "a_F", "lambda", "estimator", "tests", "successes", "mean_time"}
+    keys |= {"left_edge", "separated", "cone_broken", "singular", "near_singular", "diverged"}
+    for row in first["rows"]:
+        assert keys <= set(row)
+        assert row["contact"] == "rolling" and row["estimator"] == "gho" and row["tests"] == 2
+    assert {"choices", "settings"} <= set(first)
+    for name in ("table1.csv", "table1.json", "table1.png"):
+        assert (tmp_path / name).stat().st_size > 0
+    assert json.loads((tmp_path / "table1.json").read_text())["rows"] == first["rows"]
+    assert second["rows"] == first["rows"]
+    # `wall_s` is a part of the time around `main`, which also parses and prints.
+    assert 0 < first["wall_s"] <= outer1 and 0 < second["wall_s"] <= outer2
+    # Measured on 2 busy cores (load 7): first call compile_s 52.4 s of wall_s 53.5 s
+    # (run_s 1.07 s); the next two calls compile_s 0.0, run_s 0.56 and 0.64 s. With the
+    # persistent cache warm the first compile_s is the tracing and loading, seconds.
+    # The second call compiles nothing (a retrace would be a regression of its own):
+    # below a tenth of the first call's.
+    assert first["compile_s"] > 0
+    assert second["compile_s"] <= 0.1 * first["compile_s"]
+    # The first call did the second's work plus compiling, so its extra wall time is
+    # compiling, which `compile_s` must hold: at least half of it (the rest of the
+    # measured 1.07 - 0.6 s is first-call work outside JAX's compile events, and load
+    # noise). A listener that missed the compile events fails this.
+    assert first["compile_s"] >= 0.5 * (first["wall_s"] - second["wall_s"])
+    # And `compile_s` leaves the running in `run_s`: the same trials ran in the first
+    # call, so its `run_s` is at least a quarter of the second's (measured: 1.9 times
+    # it; a quarter allows for the load changing between the calls). Intervals counted
+    # twice, or running counted as compiling, would leave `run_s` near 0.
+    assert first["run_s"] >= 0.25 * second["run_s"]
 
 
 def _open_loop(config, push, trials, result, i):
@@ -167,34 +231,19 @@ def test_vmapped_blocks_match_trials_run_one_after_another(rolling):
     np.testing.assert_allclose(vt, ct, rtol=0, atol=1e-10)
 
 
-def test_concurrent_batches_give_the_rows_of_one_at_a_time():
-    """`table1(concurrent=2)` runs its batches from two threads: bit-identical rows."""
+def test_concurrent_batches_give_the_rows_of_one_at_a_time(rolling, frictionless):
+    """`table1(concurrent=2)` runs its batches from two threads: bit-identical rows.
+
+    8 trials per row, one frictionless and one rolling row: the two batches have the
+    fixtures' configs and shapes, so they run the programs compiled already."""
     rows = [pushjax.PAPER_TABLE1[0], pushjax.PAPER_TABLE1[2]]
-    one, raw_one = pushjax.table1(2, rows=rows, concurrent=1)
-    two, raw_two = pushjax.table1(2, rows=rows, concurrent=2)
+    one, raw_one = pushjax.table1(8, rows=rows, concurrent=1)
+    two, raw_two = pushjax.table1(8, rows=rows, concurrent=2)
     assert one == two
+    assert [r["contact"] for r in one] == ["frictionless", "rolling"]
     for key, res in raw_one.items():
         for name in ("u_hat", "outcome", "convergence_time", "num_steps"):
             np.testing.assert_array_equal(getattr(raw_two[key], name), getattr(res, name))
-
-
-def test_cli_table1_json_and_files(rolling, tmp_path, capsys):
-    rc = main(["table1", "--contact", "rolling", "--trials", "2", "--json", "--out", str(tmp_path)])
-    assert rc == 0
-    doc = json.loads(capsys.readouterr().out)
-    assert len(doc["rows"]) == 4
-    keys = {"contact", "a_F", "lambda", "estimator", "tests", "successes", "mean_time"}
-    keys |= {"left_edge", "separated", "cone_broken", "singular", "near_singular", "diverged"}
-    for row in doc["rows"]:
-        assert keys <= set(row)
-        assert row["contact"] == "rolling" and row["estimator"] == "gho" and row["tests"] == 2
-    assert {"choices", "settings"} <= set(doc)
-    # Compiling and running apart (pushjax._cli._timing): they add up to the wall time.
-    assert doc["compile_s"] >= 0 and doc["run_s"] >= 0
-    assert doc["compile_s"] + doc["run_s"] == pytest.approx(doc["wall_s"], rel=1e-12)
-    for name in ("table1.csv", "table1.json", "table1.png"):
-        assert (tmp_path / name).stat().st_size > 0
-    assert json.loads((tmp_path / "table1.json").read_text())["rows"] == doc["rows"]
 
 
 @pytest.mark.parametrize(
@@ -227,21 +276,31 @@ def test_cli_figure1_writes_the_figures(tmp_path, capsys):
     assert math.isfinite(summary["final_error"])
 
 
-def test_an_escaping_estimate_is_stopped_and_diverged():
-    """Damped frictionless GHO from û₀ on the far side of the fold (u₀ = 2.0, û₀ = -1.93,
-    a Table 1 trial): û runs off the edge in ~70 ms. The observer is stopped once û is
-    `ESCAPE_EDGES` edge lengths beyond the edge: `diverged` with the `escaped` flag, all
-    numbers finite, while its neighbour in the same vmapped batch (0.4 cm off) converges.
-    On `PAPER_HEPTAGON` (ρ = 2.45 cm), whose fold at u = ±ρ lies inside edge 0."""
+@pytest.fixture(scope="module")
+def paper_damped():
+    """Damped frictionless GHO on `PAPER_HEPTAGON` (ρ = 2.45 cm, its fold at u = ±ρ inside
+    edge 0), one batch of 4 trials `(u₀, û₀)`: an estimate across the fold (a Table 1
+    trial), its neighbour 0.4 cm off, a true contact half a cm past the edge's end, and
+    a valid trial."""
     paper = pushjax.PushSystem(pushjax.PAPER_HEPTAGON, edge=0, finger_radius=1.0, support_mu=0.3)
     config = pushjax.table1_config("frictionless", paper, inverse="damped")
     push = pushjax.Push([0.0, 5.0], [[0.5, 0.0, 0.0]])
-    pushes = jax.tree.map(lambda a: jnp.broadcast_to(a, (2, *a.shape)), push)
-    u0, u_hat0 = np.array([1.9955111, 0.3]), np.array([-1.92821557, 0.7])
+    pushes = jax.tree.map(lambda a: jnp.broadcast_to(a, (4, *a.shape)), push)
+    off = float(config.system.u_hi) + 0.5
+    u0 = np.array([1.9955111, 0.3, off, 0.5])
+    u_hat0 = np.array([-1.92821557, 0.7, 0.4, 0.45])
     trials = pushjax.make_trials(
-        config, pushes, u0, u_hat0, np.full(2, 10.0), np.zeros((2, 2), np.uint32)
+        config, pushes, u0, u_hat0, np.full(4, 10.0), np.zeros((4, 2), np.uint32)
     )
-    result = jax.tree.map(np.asarray, pushjax.run_trials(config, trials))
+    return config, jax.tree.map(np.asarray, pushjax.run_trials(config, trials))
+
+
+def test_an_escaping_estimate_is_stopped_and_diverged(paper_damped):
+    """From û₀ on the far side of the fold (u₀ = 2.0, û₀ = -1.93) û runs off the edge in
+    ~70 ms. The observer is stopped once û is `ESCAPE_EDGES` edge lengths beyond the
+    edge: `diverged` with the `escaped` flag, all numbers finite, while its neighbour
+    in the same batch (0.4 cm off) converges."""
+    config, result = paper_damped
     assert result.outcome[0] == pushjax.TrialOutcome.DIVERGED
     assert result.flags[0] & pushjax.GHOStatus.ESCAPED
     assert not result.flags[0] & pushjax.GHOStatus.FAILED
@@ -258,19 +317,13 @@ def test_an_escaping_estimate_is_stopped_and_diverged():
             assert not np.any(np.isnan(leaf))
 
 
-def test_an_initial_contact_off_the_edge_is_its_own_outcome():
+def test_an_initial_contact_off_the_edge_is_its_own_outcome(paper_damped):
     """A true initial contact off the edge is `INVALID_INITIAL` (it was once reported as
-    `SEPARATED`, which it is not), beside a valid trial in the same vmapped batch."""
-    config = pushjax.table1_config("frictionless", duration=0.2, num_saves=201)
-    push = pushjax.Push([0.0, 5.0], [[0.5, 0.0, 0.0]])
-    pushes = jax.tree.map(lambda a: jnp.broadcast_to(a, (2, *a.shape)), push)
-    off = float(config.system.u_hi) + 0.5  # half a cm past the edge's end
-    trials = pushjax.make_trials(
-        config, pushes, np.array([off, 0.5]), np.array([0.4, 0.45]), 10.0, np.zeros((2, 2))
-    )
-    result = pushjax.run_trials(config, trials)
-    assert result.outcome[0] == pushjax.TrialOutcome.INVALID_INITIAL
-    assert result.outcome[1] != pushjax.TrialOutcome.INVALID_INITIAL
+    `SEPARATED`, which it is not), beside a valid trial in the same batch."""
+    _, result = paper_damped
+    assert result.outcome[2] == pushjax.TrialOutcome.INVALID_INITIAL
+    assert result.outcome[3] != pushjax.TrialOutcome.INVALID_INITIAL
     assert np.all(np.isfinite(result.u_hat)) and np.all(np.isfinite(result.u))
-    summary = pushjax.row_summary(result)
+    off_edge = jax.tree.map(lambda a: a[2:], result)
+    summary = pushjax.row_summary(off_edge)
     assert summary["invalid_initial"] == 1 and summary["separated"] == 0

@@ -3,8 +3,13 @@
 - `crlb_u` of a trial against the Cramér–Rao bound built from central finite
   differences of the event-driven simulator (`pushjax.simulate`), no autodiff.
 - `accuracy_summary` against the same sums written out in NumPy.
+- The rows `table1` writes for the MLE, the EKF and GHO: their accuracy columns
+  against the per-trial results written out.
 - The estimators by name, the unknown edge and the object options of the CLI, with
   bad combinations exiting 2 with one line.
+
+One `table1` run (`noisy_row`: one rolling row, one trial, 0.2 s, the three
+estimators) serves the bound and the rows, so the MLE's trial compiles once.
 """
 
 import math
@@ -27,29 +32,46 @@ def _simulated_s(system, push, u0, s0, duration, num):
     return np.asarray(traj.s), np.asarray(traj.u)
 
 
-def test_trial_crlb_matches_finite_differences_of_the_simulator():
-    duration = 0.2
-    config = pushjax.table1_config("rolling", sensor=SENSOR, duration=duration)
-    row = pushjax.PAPER_TABLE1[4]  # rolling, a_F = 10
-    trials = pushjax.table1_trials(config, row, 1, jax.random.PRNGKey(4))
-    result = pushjax.run_trials(
-        config.replace(
-            estimator=pushjax.MLEEstimator(
-                config.system, pushjax.Push([0.0, 0.0]), contact="rolling"
-            )
-        ),
-        trials,
+DURATION = 0.2
+ROW = pushjax.PAPER_TABLE1[4]  # rolling, a_F = 10, λ = 10
+Z95 = 1.959963984540054  # the two-sided 95% normal quantile
+
+
+@pytest.fixture(scope="module")
+def noisy_row():
+    """`table1` of `ROW`, one trial, under `SENSOR` for `DURATION`, for the MLE, the EKF
+    and GHO (damped), and the trial itself (`rows=[ROW]`: its key is `fold_in(0, 0)`)."""
+    records, raw = pushjax.table1(
+        1,
+        0,
+        estimators=("mle", "ekf", "gho"),
+        inverses=("damped",),
+        contacts=("rolling",),
+        rows=[ROW],
+        sensor=SENSOR,
+        duration=DURATION,
     )
+    config = pushjax.table1_config("rolling", sensor=SENSOR, duration=DURATION)
+    trials = pushjax.table1_trials(config, ROW, 1, jax.random.fold_in(jax.random.PRNGKey(0), 0))
+    return config, trials, records, raw
+
+
+def test_trial_crlb_matches_finite_differences_of_the_simulator(noisy_row):
+    config, trials, _, raw = noisy_row
+    result = raw[(0, "mle", "plain")]
     assert bool(result.plant_valid[0])
     push = jax.tree.map(lambda a: a[0], trials.push)
     u0 = float(trials.state0[0, 1])
     s0 = float(trials.state0[0, 0])
-    num = SENSOR.num_samples(duration)
+    # The trial table1 ran is the one rebuilt here: its plant starts at (s0, u0).
+    assert float(result.s[0, 0]) == pytest.approx(s0, abs=1e-12)
+    assert float(result.u[0, 0]) == pytest.approx(u0, abs=1e-12)
+    num = SENSOR.num_samples(DURATION)
     h = 1e-5
     cols, ends = [], []
     for du, ds in [(h, 0.0), (0.0, h)]:
-        s_p, u_p = _simulated_s(config.system, push, u0 + du, s0 + ds, duration, num)
-        s_m, u_m = _simulated_s(config.system, push, u0 - du, s0 - ds, duration, num)
+        s_p, u_p = _simulated_s(config.system, push, u0 + du, s0 + ds, DURATION, num)
+        s_m, u_m = _simulated_s(config.system, push, u0 - du, s0 - ds, DURATION, num)
         cols.append((s_p - s_m) / (2 * h))
         ends.append((u_p[-1] - u_m[-1]) / (2 * h))
     J = np.stack(cols, axis=1)  # ∂s(t_i)/∂(u0, s0), cm/cm
@@ -113,25 +135,36 @@ def test_cli_bad_estimator_options_exit_2_with_one_line(argv, message, capsys):
     assert message in err[-1]
 
 
-def test_table1_rows_report_accuracy_for_every_estimator():
-    records, raw = pushjax.table1(
-        1,
-        0,
-        estimators=("mle", "ekf", "gho"),
-        inverses=("damped",),
-        contacts=("rolling",),
-        rows=pushjax.PAPER_TABLE1[2:3],
-        sensor=SENSOR,
-        duration=0.2,
-    )
+def test_table1_rows_report_accuracy_for_every_estimator(noisy_row):
+    """Each estimator's row holds its trial's accuracy, written out from the trial's
+    trajectories: `rmse_u` is |û - u| at the last valid sample (one trial: the RMS of
+    one error), `crlb_u` the trial's bound, the same for all three (the same trial and
+    readings), and `coverage` whether û ± 1.96 σ̂ holds u there (None for GHO, which
+    gives no σ̂).
+
+    With one trial `coverage` is 0 or 1: this checks what the column is, not that the
+    intervals cover 95% of the time. A two-sided binomial test of that needs P(all
+    covered) = 0.95ⁿ below its false-alarm rate, n ≈ 150 trials for 1e-3, far more than
+    this file can afford."""
+    _, _, records, raw = noisy_row
     assert [r["estimator"] for r in records] == ["ekf", "gho", "mle"]
+    bounds = set()
     for rec in records:
-        assert rec["plant_valid"] == 1
+        res = raw[(0, rec["estimator"], "damped" if rec["estimator"] == "gho" else "plain")]
+        assert rec["plant_valid"] == 1 and bool(res.plant_valid[0])
+        last = int(np.sum(res.valid[0])) - 1
+        assert last > 0
+        error = abs(float(res.u_hat[0, last]) - float(res.u[0, last]))
+        assert math.isfinite(error) and error > 0
+        assert rec["rmse_u"] == pytest.approx(error, rel=1e-12)
+        assert rec["crlb_u"] == pytest.approx(float(res.crlb_u[0]), rel=1e-12)
         assert rec["crlb_u"] > 0 and math.isfinite(rec["crlb_u"])
-        assert rec["rmse_u"] is not None and math.isfinite(rec["rmse_u"])
-    cover = {r["estimator"]: r["coverage"] for r in records}
-    assert cover["gho"] is None
-    assert cover["mle"] in (0.0, 1.0) and cover["ekf"] in (0.0, 1.0)
+        bounds.add(round(rec["crlb_u"], 12))
+        std = float(res.u_hat_std[0, last])
+        if rec["estimator"] == "gho":
+            assert math.isinf(std) and rec["coverage"] is None
+        else:
+            assert 0 < std < math.inf
+            assert rec["coverage"] == float(error <= Z95 * std)
     # The same trial and readings for all: the bound is the same number.
-    bounds = {round(r["crlb_u"], 12) for r in records}
     assert len(bounds) == 1
