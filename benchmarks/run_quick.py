@@ -1,6 +1,7 @@
-"""Run every benchmark's `--quick` mode, one after the other, each in a fresh process.
+"""Run every benchmark's `--quick` mode, each in a fresh process (`--jobs N` at a time).
 
-    python benchmarks/run_quick.py [--out DIR] [--cache DIR] [--only a,b] [--timeout S] [--jobs N]
+    python benchmarks/run_quick.py [--out DIR] [--cache DIR] [--only A,B] [--timeout S]
+                                   [--jobs N]
 
 What CI runs so that a benchmark that broke is noticed: each script in `benchmarks/`
 that is a benchmark (not a `_` helper) runs as `python benchmarks/NAME.py --quick
@@ -16,8 +17,8 @@ results page under `DIR/NAME` (default: a temporary directory), never to
 
 `--jobs N` runs N of them at once (CI: 2, one per core; nearly all of a quick run is
 XLA compiling on one thread). Prints each benchmark's wall time, CPU time (its own
-process: on a shared machine the wall time is an upper bound) and exit code, the total, and exits 1 if any
-failed (or ran past `--timeout` seconds), 0 otherwise. Each run's output goes to
+process: on a shared machine the wall time is an upper bound) and exit code, the
+total, and exits 1 if any failed (or ran past `--timeout` seconds), 0 otherwise. Each run's output goes to
 `DIR/NAME/output.txt` as it runs; a failed run's last lines are printed.
 """
 
@@ -37,19 +38,22 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
 
-#: The benchmarks, in the order they run: the GHO/Table 1 programs first (estimators
-#: and newton_vs_gho run them again and find them in the cache).
+#: The benchmarks, in the order they start: the longest first (quick-mode CPU seconds in
+#: a clean-clone CI run of 8f4323b, 2 cores: estimate_mitpush 210, estimators 150,
+#: simulate 80, theorem3 78, calibration 65, table1 56, newton_vs_gho 48,
+#: newton_information 41, polygon_search 39, observability 7), so that with `--jobs 2`
+#: no long one is left running alone at the end.
 BENCHMARKS = (
-    "table1",
+    "estimate_mitpush",
     "estimators",
+    "simulate",
+    "theorem3",
+    "calibration",
+    "table1",
     "newton_vs_gho",
     "newton_information",
-    "simulate",
-    "observability",
-    "theorem3",
     "polygon_search",
-    "calibration",
-    "estimate_mitpush",
+    "observability",
 )
 
 
