@@ -6,6 +6,8 @@
   that broke. Its numbers mean nothing.
 - `out_dir(args, default)`: where a run writes its raw output. A quick run without
   `--out` writes to a new temporary directory, never to the full run's default.
+- `out_file(args, default, filename)`: the same for a run that writes one report
+  file: `--out` names the file, or a directory to put `filename` in.
 - `page_dir(args)`: where `_results_page.write_page` puts the Markdown page: `None`
   (the documentation site's `docs/results/`) for a full run, the run's output
   directory for a quick one, so quick numbers never reach the site.
@@ -50,6 +52,19 @@ def out_dir(args: argparse.Namespace, default: str | Path, name: str) -> Path:
         path = Path(default)
     path.mkdir(parents=True, exist_ok=True)
     return path
+
+
+def out_file(args: argparse.Namespace, default: str | Path, filename: str) -> Path:
+    """The report file: `args.out` (a file, or a directory or suffix-less path to hold
+    `filename`), else `default` for a full run or `filename` in a fresh temporary
+    directory for a quick one. Not created."""
+    if getattr(args, "out", None):
+        path = Path(args.out)
+    elif getattr(args, "quick", False):
+        path = Path(tempfile.mkdtemp(prefix=f"pushjax-quick-{Path(filename).stem}-"))
+    else:
+        path = Path(default)
+    return path / filename if path.is_dir() or not path.suffix else path
 
 
 def page_dir(args: argparse.Namespace, out: Path) -> Path | None:

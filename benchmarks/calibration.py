@@ -55,7 +55,7 @@ from scipy.optimize import least_squares  # noqa: E402
 import pushjax  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _quick import Targets, add_quick  # noqa: E402
+from _quick import Targets, add_quick, out_file  # noqa: E402
 from _results_page import table, write_page  # noqa: E402
 
 HEPTAGON = [[0.0, 0.0], [6.0, 0.0], [7.0, 2.5], [5.5, 5.0], [2.5, 5.5], [-0.5, 4.0], [-1.0, 1.5]]
@@ -152,11 +152,7 @@ def main(argv=None) -> int:
         "--out", help="report file (default results/calibration_benchmark.txt) or directory"
     )
     args = parser.parse_args(argv)
-    if args.out is None and args.quick:
-        args.out = tempfile.mkdtemp(prefix="pushjax-quick-calibration-")
-    out = Path(args.out or "results/calibration_benchmark.txt")
-    if out.is_dir() or not out.suffix:
-        out = out / "calibration_benchmark.txt"
+    out = out_file(args, "results/calibration_benchmark.txt", "calibration_benchmark.txt")
     count, duration, rate = (2, 0.5, 400.0) if args.quick else (20, 1.5, 2000.0)
     system = pushjax.PushSystem(HEPTAGON, 0, finger_radius=1.0, support_mu=0.3, contact_mu=0.0)
 

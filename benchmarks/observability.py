@@ -53,7 +53,7 @@ import pushjax  # noqa: E402
 from pushjax import PAPER_HEPTAGON  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _quick import Targets, add_quick  # noqa: E402
+from _quick import Targets, add_quick, out_file  # noqa: E402
 from _results_page import table, write_page  # noqa: E402
 
 #: The largest matrix difference relative to 1 + |entry| the check accepts.
@@ -120,13 +120,7 @@ def main(argv=None):
     for key, value in defaults.items():
         if getattr(args, key) is None:
             setattr(args, key, value)
-    if args.out is None and args.quick:
-        import tempfile
-
-        args.out = tempfile.mkdtemp(prefix="pushjax-quick-observability-")
-    out = Path(args.out or "benchmarks/results/observability.txt")
-    if out.is_dir() or not out.suffix:
-        out = out / "observability.txt"
+    out = out_file(args, "benchmarks/results/observability.txt", "observability.txt")
 
     system = pushjax.PushSystem(PAPER_HEPTAGON, edge=0, finger_radius=1.0, support_mu=0.0)
     model = pushjax.frictionless_contact_system(system)

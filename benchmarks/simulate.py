@@ -76,6 +76,7 @@ import pushjax  # noqa: E402
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import _peak  # noqa: E402
 from _quick import Targets, add_quick, page_dir  # noqa: E402
+from _quick import out_dir as quick_out_dir  # noqa: E402
 from _results_page import cpu_model, write_page  # noqa: E402
 from _results_page import table as md_table  # noqa: E402
 
@@ -760,12 +761,7 @@ def main(argv=None):
         args.scipy_trials, args.check_trials, args.profile_n = 2, 1, 8
         args.repeats, args.grid = 1, (1e-6, 1e-8, 1e-10)
     args.scipy_methods = args.scipy_methods.split(",")
-    if args.out is None and args.quick:
-        import tempfile
-
-        args.out = tempfile.mkdtemp(prefix="pushjax-quick-simulate-")
-    out_dir = Path(args.out or Path(__file__).resolve().parent / "results")
-    out_dir.mkdir(parents=True, exist_ok=True)
+    out_dir = quick_out_dir(args, Path(__file__).resolve().parent / "results", "simulate")
 
     results = {
         "scene": {

@@ -53,7 +53,7 @@ import pushjax  # noqa: E402
 from pushjax import PAPER_HEPTAGON  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _quick import Targets, add_quick  # noqa: E402
+from _quick import Targets, add_quick, out_file  # noqa: E402
 from _results_page import code, table, write_page  # noqa: E402
 
 POLYGONS = {
@@ -223,13 +223,7 @@ def main(argv=None):
         "--out", help="report file (default benchmarks/results/theorem3.txt) or directory"
     )
     args = parser.parse_args(argv)
-    if args.out is None and args.quick:
-        import tempfile
-
-        args.out = tempfile.mkdtemp(prefix="pushjax-quick-theorem3-")
-    out = Path(args.out or "benchmarks/results/theorem3.txt")
-    if out.is_dir() or not out.suffix:
-        out = out / "theorem3.txt"
+    out = out_file(args, "benchmarks/results/theorem3.txt", "theorem3.txt")
     polygons = dict(list(POLYGONS.items())[:1]) if args.quick else POLYGONS
     n0, n1 = (100, 20) if args.quick else (args.states, args.friction_states)
     samples = 400 if args.quick else 4000
