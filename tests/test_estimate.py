@@ -344,11 +344,6 @@ BETA = 0.3
 CALIBRATION = dict(offset=(300.0, -200.0), rotation=0.02, gain=(1.05, 0.97))
 
 
-def _rotation(angle):
-    c, s = math.cos(angle), math.sin(angle)
-    return np.array([[c, -s], [s, c]])
-
-
 @pytest.fixture(scope="module")
 def independent(mit, tmp_path_factory):
     tmp = tmp_path_factory.mktemp("independent")
@@ -384,12 +379,12 @@ def independent(mit, tmp_path_factory):
     for k in np.flatnonzero(pushing):
         i = at[float(t_force[k])]
         if np.isfinite(ref.f_n[i]):
-            n = _rotation(ref.theta[i]) @ body.n_b
+            n = maximal._rotation(ref.theta[i]) @ body.n_b
             force[k] = -MASS * (ref.f_n[i] * n + ref.f_t[i] * np.array([-n[1], n[0]]))
     vibration = 1.0 + 0.4 * np.sin(2 * math.pi * 14.0 * tau + 1.0)
     bias = np.array(CALIBRATION["offset"]) + np.array([2000.0, -1500.0])
     # raw = diag(k) R(δ)ᵀ f + b + noise, f the vibrating force (row vectors: f R(δ)).
-    body = (force * vibration[:, None]) @ _rotation(CALIBRATION["rotation"])
+    body = (force * vibration[:, None]) @ maximal._rotation(CALIBRATION["rotation"])
     raw = np.array(CALIBRATION["gain"]) * body + bias + 5000.0 * rng.standard_normal(force.shape)
     csv = tmp / "independent.csv"
     pushjax.write_recording(csv, pushjax.Recording(t, finger, raw))
