@@ -211,7 +211,9 @@ from ._sensing import MITPUSH_KEYS as MITPUSH_KEYS
 from ._sensing import MITPUSH_PROBE_RADIUS as MITPUSH_PROBE_RADIUS
 from ._sensing import AlignedPush as AlignedPush
 from ._sensing import MITPush as MITPush
+from ._sensing import MITPushRepairs as MITPushRepairs
 from ._sensing import PushFit as PushFit
+from ._sensing import StreamRepairs as StreamRepairs
 from ._sensing import align_mitpush as align_mitpush
 from ._sensing import check_mitpush as check_mitpush
 from ._sensing import fit_push as fit_push

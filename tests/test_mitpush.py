@@ -159,13 +159,9 @@ BAD = {
         _with("ft_wrench", lambda r: r[0].__setitem__(3, None)),
         "ft_wrench: row 0: None is not a number",
     ),
-    "time backwards": (
-        _with("ft_wrench", _backwards),
-        "ft_wrench: time goes backwards or repeats: row 7",
-    ),
-    "repeated time": (
-        _with("object_pose", _repeat),
-        "object_pose: time goes backwards or repeats: row 9",
+    "duplicate key": (
+        json.dumps(_good())[:-1] + ', "tip_pose": ' + json.dumps(_rows()) + "}",
+        "duplicate key 'tip_pose'",
     ),
     "not a list": (
         {**_good(), "tip_pose": {"t": 1}},
@@ -193,11 +189,32 @@ def test_bad_file_is_one_line_naming_file_and_key(tmp_path, case):
     assert message in text
 
 
-def test_time_backwards_names_both_times(tmp_path):
-    data, _ = BAD["time backwards"]
-    both = r"t = 1470000000.023 s after t = 1470000000.024 s in row 6"
-    with pytest.raises(pushjax.RecordingError, match=both):
-        pushjax.read_mitpush(_file(tmp_path, data))
+STRICT = {
+    "time backwards": (
+        _with("ft_wrench", _backwards),
+        "ft_wrench: time goes backwards or repeats: row 7 has t = 1470000000.023 s after "
+        "t = 1470000000.024 s in row 6",
+    ),
+    "repeated time": (
+        _with("object_pose", _repeat),
+        "object_pose: time goes backwards or repeats: row 9",
+    ),
+}
+
+
+@pytest.mark.parametrize("case", STRICT)
+def test_strict_reading_refuses_any_disorder_naming_both_times(tmp_path, case):
+    data, message = STRICT[case]
+    path = _file(tmp_path, data)
+    with pytest.raises(pushjax.RecordingError, match=message) as info:
+        pushjax.read_mitpush(path, repair=False)
+    assert "\n" not in str(info.value)
+    # By default the same files are repaired: a row 1 ms early, an exact duplicate.
+    rec = pushjax.read_mitpush(path)
+    key = message.split(":")[0]
+    repairs = rec.repairs._asdict()[key]
+    expected = (1, 0) if case == "time backwards" else (0, 1)
+    assert (repairs.reordered, repairs.duplicates) == expected
 
 
 def test_missing_file(tmp_path):

@@ -15,6 +15,8 @@ from ._mitpush import MITPUSH_KEYS as MITPUSH_KEYS
 from ._mitpush import MITPUSH_PROBE_RADIUS as MITPUSH_PROBE_RADIUS
 from ._mitpush import AlignedPush as AlignedPush
 from ._mitpush import MITPush as MITPush
+from ._mitpush import MITPushRepairs as MITPushRepairs
+from ._mitpush import StreamRepairs as StreamRepairs
 from ._mitpush import align_mitpush as align_mitpush
 from ._mitpush import check_mitpush as check_mitpush
 from ._mitpush import parse_mitpush_name as parse_mitpush_name
