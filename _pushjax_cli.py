@@ -11,10 +11,17 @@ persistent compilation cache. With `nan` the check is a `lax.cond` that would gi
 NaN instead of stopping the program; pushjax validates those inputs before compiling
 (`ts` spans the validated duration, clipped to each segment), so the checks do not
 fail and no result changes. The library itself never sets the variable.
+
+`pushjax --help`, `pushjax COMMAND --help` and `--version` are answered without
+importing the package (`answer_help`), so they print at once instead of after JAX's
+import.
 """
 
 import importlib.metadata
+import importlib.util
 import os
+import sys
+import types
 
 #: XLA's CPU compiler with its newer fusion emitters spends about 1.6x longer on
 #: pushjax's programs (thousands of small scalar fusions) and runs them no faster:
@@ -49,9 +56,44 @@ def configure_xla() -> bool:
     return True
 
 
+#: Options that make the command line print and exit without running a command.
+HELP_OPTIONS = ("-h", "--help", "--version")
+
+
+def answer_help(argv: list[str]) -> int | None:
+    """Answer `--help`, `COMMAND --help`, `--version` or no command at all without
+    importing the `pushjax` package, whose `__init__` imports JAX (seconds): returns the
+    exit code, or None when the command line runs a command after all.
+
+    The command modules import the library only inside their `run`, so their parsers
+    are built from `pushjax._cli` loaded under a bare stand-in for the package (its
+    directory, no `__init__`). Nothing loaded that way is kept: the stand-in and its
+    modules are dropped before this returns, and a command runs on the real package.
+    """
+    options = argv[: argv.index("--")] if "--" in argv else argv
+    if options and not any(option in HELP_OPTIONS for option in options):
+        return None
+    spec = importlib.util.find_spec("pushjax")
+    if spec is None or not spec.submodule_search_locations or "pushjax" in sys.modules:
+        return None
+    package = types.ModuleType("pushjax")
+    package.__path__ = list(spec.submodule_search_locations)
+    sys.modules["pushjax"] = package
+    try:
+        from pushjax._cli._main import answer_without_running
+
+        return answer_without_running(argv)
+    finally:
+        for name in [n for n in sys.modules if n == "pushjax" or n.startswith("pushjax.")]:
+            del sys.modules[name]
+
+
 def main() -> int:
     os.environ.setdefault("EQX_ON_ERROR", "nan")
     configure_xla()
+    code = answer_help(sys.argv[1:])
+    if code is not None:
+        return code
     from pushjax._cli import main as cli_main
 
     return cli_main()

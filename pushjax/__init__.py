@@ -135,6 +135,8 @@ from ._experiments import Trial as Trial
 from ._experiments import TrialConfig as TrialConfig
 from ._experiments import TrialOutcome as TrialOutcome
 from ._experiments import TrialResult as TrialResult
+from ._experiments import crop_mitpush as crop_mitpush
+from ._experiments import crop_recording as crop_recording
 from ._experiments import csv_push_recording as csv_push_recording
 from ._experiments import estimate_recording as estimate_recording
 from ._experiments import estimator_trial as estimator_trial
@@ -144,6 +146,7 @@ from ._experiments import gho_trial as gho_trial
 from ._experiments import initialize_distributed as initialize_distributed
 from ._experiments import make_trials as make_trials
 from ._experiments import mitpush_recording as mitpush_recording
+from ._experiments import motion_span as motion_span
 from ._experiments import newton_trial as newton_trial
 from ._experiments import newton_trial_details as newton_trial_details
 from ._experiments import plant_record as plant_record

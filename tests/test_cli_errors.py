@@ -7,10 +7,12 @@ library call is replaced by a stub that raises, so the file runs in seconds.
 
 from __future__ import annotations
 
+import json
 import math
 import subprocess
 import sys
 import textwrap
+from pathlib import Path
 
 import pytest
 
@@ -44,6 +46,24 @@ def good(tmp_path):
     path = tmp_path / "good.toml"
     path.write_text(SCENARIO)
     return path
+
+
+def _mit_rows(n=30, late=None):
+    rows = [[1.4767e9 + 0.004 * i, 0.4, -0.1, 0.5] for i in range(n)]
+    if late is not None:  # row `late` stamped 10 periods before the row above it
+        rows[late][0] = rows[late - 1][0] - 0.04
+    return rows
+
+
+@pytest.fixture
+def mit(tmp_path):
+    """MIT Push files that the reader refuses: a duplicate key, a gross step back."""
+    streams = {k: _mit_rows() for k in ("tip_pose", "ft_wrench", "object_pose")}
+    dup = tmp_path / "dup.json"
+    dup.write_text(json.dumps(streams)[:-1] + ', "object_pose": ' + json.dumps(_mit_rows()) + "}")
+    gross = tmp_path / "gross.json"
+    gross.write_text(json.dumps({**streams, "object_pose": _mit_rows(late=12)}))
+    return {"dup": dup, "gross": gross}
 
 
 @pytest.fixture
@@ -86,10 +106,16 @@ def _one_line(capsys) -> str:
         (["figure1", "--out", "{tmp}/f", "--error", "99"], "--u0 + --error"),
         (["demo", "--out", "{tmp}/d", "--contact", "99"], "initial.contact"),
         (["demo", "--out", "{good}"], "File exists"),  # an OSError: --out is a file
+        # --out before anything is read (the recording is missing) or run.
+        (["estimate", "{good}", "{missing}.csv", "--out", "{good}"], "--out: "),
+        (["estimate", "{good}", "{missing}.csv", "--out", "{good}/sub"], "--out: cannot write"),
+        (["table1", "--out", "{good}"], "--out: "),
+        (["estimate", "{good}", "{dup}"], "duplicate key 'object_pose'"),
+        (["estimate", "{good}", "{gross}"], "object_pose: row 12 has t = "),
     ],
 )
-def test_bad_input_is_one_line_and_exit_2(tmp_path, good, bad, capsys, argv, message):
-    names = {"good": good, "bad": bad, "missing": tmp_path / "missing", "tmp": tmp_path}
+def test_bad_input_is_one_line_and_exit_2(tmp_path, good, bad, mit, capsys, argv, message):
+    names = {"good": good, "bad": bad, "missing": tmp_path / "missing", "tmp": tmp_path, **mit}
     code = main([arg.format(**names) for arg in argv])
     line = _one_line(capsys)
     assert code == 2
@@ -158,6 +184,36 @@ def test_debug_shows_the_traceback_of_an_input_error(bad, capsys, argv):
     assert "Traceback (most recent call last)" in err
     assert "InputError" in err or "Error:" in err
     assert err.strip().splitlines()[-1].startswith("pushjax")
+
+
+#: `pushjax ARGV` through the console script, in a fresh process: its exit code, whether
+#: it printed the usage, and whether JAX was imported.
+HELP_PROGRAM = """
+import contextlib, io, json, sys
+import _pushjax_cli
+sys.argv = ["pushjax", *sys.argv[1:]]
+out = io.StringIO()
+with contextlib.redirect_stdout(out):
+    code = _pushjax_cli.main()
+print(json.dumps({"code": code, "usage": out.getvalue().startswith("usage: pushjax"),
+                  "jax": "jax" in sys.modules, "pushjax": "pushjax" in sys.modules}))
+"""
+
+
+@pytest.mark.parametrize("argv", [["--help"], ["estimate", "--help"], ["table1", "-h"], []])
+def test_help_imports_no_jax(argv):
+    """Help is answered from the parsers alone: `pushjax --help` needs no JAX (seconds
+    to import), and leaves no part of the package imported."""
+    r = subprocess.run(
+        [sys.executable, "-c", HELP_PROGRAM, *argv],
+        capture_output=True,
+        text=True,
+        check=False,
+        cwd=Path(__file__).resolve().parent.parent,
+    )
+    assert r.returncode == 0, r.stderr
+    result = json.loads(r.stdout.strip().splitlines()[-1])
+    assert result == {"code": 0 if argv else 2, "usage": True, "jax": False, "pushjax": False}
 
 
 def test_debug_is_in_the_help(capsys):

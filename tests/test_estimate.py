@@ -203,7 +203,18 @@ def test_known_edge_outputs_and_scores(mit, known_edge):
                 "samples_used", "status", "score"):  # fmt: skip
         assert key in result
     assert result["edge"] == 0 and result["edge_probabilities"] is None
-    assert result["status"] == ["ok"]
+    # Not `ok`, and rightly so. The Laplace covariance is near-singular along a joint
+    # direction of s0 and u0 (their standard errors come out at about 9 cm and 80 cm;
+    # central differences of the residuals give the same Jacobian to 1e-6), so u0 is
+    # not identified by the local information, whatever its actual error (0.8 cm
+    # here): `not_identified`, naming u0 and s0. And the residuals are correlated over
+    # the push (τ ≈ 20 > 4): the model starts the object at rest relative to the finger
+    # at 10% of the finger's speed, while the simulation has let it slide from 5%, and
+    # the 3 ms and -2 ms clock offsets are not modelled: `model_mismatch`.
+    assert result["status"] == ["not_identified", "model_mismatch"], result["status"]
+    messages = result["status_messages"]
+    assert len(messages) == 2 and "u0: standard error" in messages[0], messages
+    assert "long-run variance ratio" in messages[1], messages
     rows = np.genfromtxt(out / "trajectory.csv", delimiter=",", names=True)
     assert rows.dtype.names == pushjax._cli._estimate.TRAJECTORY_CSV_COLUMNS
     t_end = result["final_time"]
@@ -218,10 +229,14 @@ def test_known_edge_outputs_and_scores(mit, known_edge):
     dth = np.degrees(np.abs(rows["theta"] - true_path[:, 2]))
     assert dp[-1] < POSITION_TOL and dth[-1] < YAW_TOL_DEG, (dp[-1], dth[-1])
     assert np.max(dp) < POSITION_TOL, np.max(dp)
-    # The friction and the bias, in their standard errors (the bias's from the still
+    # The friction and the bias, in their white-noise standard errors (the reported
+    # ones divided by the correlation's inflation, sqrt τ; the bias's from the still
     # samples' mean, ~5000 / √50 ≈ 700 dyn).
+    inflation = result["stderr_inflation"]
+    assert inflation == pytest.approx(math.sqrt(result["residual_tau"]), rel=1e-12)
     for name, true in (("mu", MU), ("bias_x", BIAS[0]), ("bias_y", BIAS[1])):
-        value, se = result["params"][name]["value"], result["params"][name]["stderr"]
+        value = result["params"][name]["value"]
+        se = result["params"][name]["stderr"] / inflation
         assert 0 < se and abs(value - true) < K_SE * se, (name, value, se)
     # u0: the score's truth is the contact from the motion capture at the window's first
     # sample; the simulation's u there differs by the pose noise projected on the edge,
@@ -330,6 +345,81 @@ def test_edge_bank_on_other_edges(tmp_path, known_edge, edge, u0):
     assert estimate.edge == edge and probs[edge] > P_EDGE, probs
     score = score_estimate(estimate, recording, scenario_system)
     assert score["edge_correct"] and score["true_edge"] == edge
+
+
+def _with_rest(data, before, after):
+    """MIT Push JSON `data` with `before` and `after` s more rest at each end: every
+    stream continues its first (last) 40 rows' pattern (the bias and noise of the force,
+    the still tip and object) at its own period, stamps before the first (after the
+    last) row."""
+    out = {}
+    for key, rows in data.items():
+        rows = [list(r) for r in rows]
+        h = (rows[-1][0] - rows[0][0]) / (len(rows) - 1)
+        n0, n1 = int(round(before / h)), int(round(after / h))
+        # Counted from the join, so that the rows next to the file's own are the same
+        # whatever the length of the rest.
+        head = [[rows[0][0] - j * h, *rows[(j - 1) % 40][1:]] for j in range(n0, 0, -1)]
+        tail = [[rows[-1][0] + (i + 1) * h, *rows[-40 + i % 40][1:]] for i in range(n1)]
+        out[key] = head + rows + tail
+    return out
+
+
+def _fit_file(path, **options):
+    """`prepare_recording` and `fit_recording` as the CLI runs them, on `known_edge`'s
+    padded length (so that its fit program serves)."""
+    system = _system(mu=0.4)
+    recording = mitpush_recording(pushjax.read_mitpush(path), system)
+    options = dict(fit=("u0", "mu", "bias"), loss="huber") | options
+    problem = prepare_recording(system, recording, **options)
+    size = PAD * -(-(problem.window[1] - problem.window[0] + 1) // PAD)
+    problem = prepare_recording(system, recording, num_samples=size, **options)
+    return problem, fit_recording(problem)
+
+
+def test_long_rests_change_nothing(mit, tmp_path, known_edge):
+    """8 s and 30 s of rest added at both ends of the recording (9000 rows more per
+    stream in the second) give the same window, samples and estimate, to the last bit:
+    the recording is cropped to the push with 0.25 s of rest (`CROP_MARGIN`) before
+    anything else. Against the file as written (0.2 s of rest before the push, so the
+    crop keeps 0.05 s less), only the bias's prior moves (~12 more still readings), so
+    the final pose agrees to a small fraction of its tolerance; and no fit program is
+    compiled for either."""
+    _, _, path, _ = mit
+    data = json.loads(path.read_text())
+    results = []
+    with _compiled_programs() as compiled:
+        for extra in (8.0, 30.0):
+            long = tmp_path / f"rest{extra:g}.json"
+            long.write_text(json.dumps(_with_rest(data, extra, extra)))
+            results.append(_fit_file(long))
+        _, plain = _fit_file(path)
+    assert not _fit_programs(compiled), compiled
+    (p8, e8), (p30, e30) = results
+    assert p8.window == p30.window and e8.samples_used == e30.samples_used
+    assert np.array_equal(e8.pose, e30.pose) and e8.params == e30.params
+    assert np.array_equal(e8.t, e30.t)  # the same Unix times
+    assert e8.samples_used == plain.samples_used
+    assert np.allclose(e8.t, plain.t, rtol=0, atol=1e-6)
+    dp = np.hypot(*(e8.final_pose[:2] - plain.final_pose[:2]))
+    assert dp < 0.1 * POSITION_TOL, dp
+
+
+def test_dropped_force_readings_are_a_short_window(mit, tmp_path, known_edge):
+    """The force stream loses 0.4 s in the middle of the push (100 of the ~200 samples
+    while the finger moves, the window holds ~150): fewer than half of the push's
+    samples enter the fit, and the status says `short_window`, in words."""
+    _, _, path, truth = mit
+    data = json.loads(path.read_text())
+    start = truth.t0_unix
+    data["ft_wrench"] = [r for r in data["ft_wrench"] if not start + 0.2 <= r[0] < start + 0.6]
+    short = tmp_path / "short.json"
+    short.write_text(json.dumps(data))
+    problem, estimate = _fit_file(short)
+    assert "short_window" in estimate.status, estimate.status
+    message = next(m for m in estimate.status_messages if m.startswith("short window"))
+    assert f"{estimate.samples_used} force readings used" in message
+    assert estimate.samples_used < 0.5 * problem.moving_samples
 
 
 # An independent simulation, recorded as a pushjax CSV through a calibrated sensor: the
@@ -465,7 +555,8 @@ def test_bad_recordings_exit_2(mit, tmp_path, capsys, case, expected):
     elif case == "wrong_width":
         data["tip_pose"][5] = data["tip_pose"][5][:3]
     elif case == "backwards":
-        data["tip_pose"][7][0] = data["tip_pose"][3][0]
+        # 57 periods back: gross disorder (a few periods would be put in order).
+        data["tip_pose"][60][0] = data["tip_pose"][3][0]
     elif case == "nan":
         data["object_pose"][2][1] = float("nan")
     bad = tmp_path / "bad.json"

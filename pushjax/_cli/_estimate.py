@@ -21,8 +21,9 @@ TRAJECTORY_CSV_COLUMNS = (
     "t", "x", "y", "theta", "u", "s", "omega", "vx", "vy",
     "x_stderr", "y_stderr", "theta_stderr", "u_stderr",
 )  # fmt: skip
-#: Windows are padded to a multiple of this many samples, so that recordings of
-#: similar lengths share one compiled fit.
+#: Windows are padded up to a multiple of this many samples: recordings whose windows
+#: fall in the same bucket of `PAD` share one compiled fit, and a window is padded by
+#: fewer than `PAD` samples (the padded samples are masked out of the fit).
 PAD = 50
 
 
@@ -31,8 +32,22 @@ def _finite(x):
     return x if math.isfinite(x) else None
 
 
-def estimate_summary(estimate, score=None, file=None) -> dict:
-    """The JSON object of one recording's estimate (`estimate.json`)."""
+def estimate_summary(estimate, score=None, file=None, repairs=None) -> dict:
+    """The JSON object of one recording's estimate (`estimate.json`).
+
+    **Arguments:** `estimate` (a `PushEstimate`), `score` (its `score_estimate` block,
+    or None where the recording has no true pose), `file` (the recording's path), and
+    `repairs` (the reader's `pushjax.MITPushRepairs`, or None for a format without
+    them).
+
+    **Returns** the dict: the edge and its probabilities, u0 and every fitted parameter
+    with their standard errors, the final pose, the loss, the samples used, the force
+    noise, `status` (its labels) and `status_messages` (one sentence per flag),
+    `stderr_inflation` and `residual_tau` (the standard errors' widening for the
+    residuals' correlation), `alternatives` (other contacts the data cannot rule out:
+    `u0`, `delta_cost`), the window, and `score` and `repairs` when given
+    (`repairs_summary`).
+    """
     params = {
         name: {"value": _finite(v), "stderr": _finite(se)}
         for name, (v, se) in estimate.params.items()
@@ -57,9 +72,30 @@ def estimate_summary(estimate, score=None, file=None) -> dict:
         "status": list(estimate.status),
         "window": {"t_start": float(estimate.t[0]), "t_end": float(estimate.t[-1])},
     }
+    out["status_messages"] = list(estimate.status_messages)
+    out["stderr_inflation"] = float(estimate.stderr_inflation)
+    out["residual_tau"] = float(estimate.residual_tau)
+    out["alternatives"] = [{"u0": u, "delta_cost": d} for u, d in estimate.alternatives]
     if score is not None:
         out["score"] = score
+    if repairs is not None:
+        out["repairs"] = repairs_summary(repairs)
     return out
+
+
+def repairs_summary(repairs) -> dict:
+    """The JSON of an MIT file's time-stamp repairs (`pushjax.MITPushRepairs`): per
+    stream, the rows put back in order and by how much at most (s), the duplicates
+    merged and the rows with a repeated stamp averaged."""
+    return {
+        key: {
+            "rows_out_of_order": int(r.reordered),
+            "largest_step_back_s": float(r.max_step_back),
+            "duplicate_rows_merged": int(r.duplicates),
+            "repeated_stamps_averaged": int(r.averaged),
+        }
+        for key, r in repairs._asdict().items()
+    }
 
 
 def write_trajectory(path, estimate) -> None:
@@ -119,6 +155,8 @@ def _sensor(path):
 
 
 def _read(path: Path, fmt: str, system, sensor):
+    """The recording at `path` as a `PushRecording`, and the MIT reader's repairs (None
+    for a pushjax CSV)."""
     from .._experiments._recorded_push import csv_push_recording, mitpush_recording
     from .._sensing import read_mitpush, read_recording
 
@@ -128,8 +166,9 @@ def _read(path: Path, fmt: str, system, sensor):
                 f"pushjax: error: --sensor: {path.name} is an MIT Push file, whose forces are "
                 "already in the base frame"
             )
-        return mitpush_recording(read_mitpush(path), system)
-    return csv_push_recording(read_recording(path), sensor)
+        push = read_mitpush(path)
+        return mitpush_recording(push, system), push.repairs
+    return csv_push_recording(read_recording(path), sensor), None
 
 
 def _edge(value: str):
@@ -141,15 +180,109 @@ def _edge(value: str):
         raise CLIError(f"pushjax: error: --edge: expected an edge index or 'auto', got {value!r}")
 
 
-def _run(args) -> int:
-    from .._experiments._recorded_push import (
-        ESTIMATE_PARAMETERS,
-        fit_recording,
-        prepare_recording,
-        score_estimate,
+def _padded(window) -> int:
+    """The fit's sample count for a window `(i_s, i_e)`: its length rounded up to `PAD`."""
+    return PAD * -(-(window[1] - window[0] + 1) // PAD)
+
+
+def _status_warning(name: str, summary: dict) -> str | None:
+    """The stderr warning of a recording whose status is not `["ok"]`, or None."""
+    if summary["status"] == ["ok"]:
+        return None
+    messages = summary.get("status_messages") or []
+    return f"[estimate] warning: {name}: {', '.join(summary['status'])}" + (
+        f": {'; '.join(messages)}" if messages else ""
     )
+
+
+def _result_line(r: dict) -> str:
+    """The printed line of one recording's summary."""
+    se = r["u0_stderr"]
+    line = (
+        f"{Path(r['file']).name}: edge {r['edge']}, u0 = {r['u0']:.4g} "
+        f"± {se if se is None else format(se, '.2g')} cm, final pose x = "
+        f"{r['final_pose']['x']:.4g} cm, y = {r['final_pose']['y']:.4g} cm, theta = "
+        f"{math.degrees(r['final_pose']['theta']):.4g} deg; {','.join(r['status'])}"
+    )
+    if "score" in r:
+        s = r["score"]
+        line += (
+            f"; final error {s['final_position_error_cm']:.3g} cm, "
+            f"{s['final_yaw_error_deg']:.3g} deg (object-does-not-move: "
+            f"{s['baseline']['final_position_error_cm']:.3g} cm, "
+            f"{s['baseline']['final_yaw_error_deg']:.3g} deg)"
+        )
+    return line
+
+
+def _fit_program(problem):
+    """What decides whether two problems run the same compiled fit: the estimator's tree
+    structure (its static settings: the fitted names, the sample rate, ...) and the
+    shapes of its arrays and of the data."""
+    import jax
+
+    leaves, treedef = jax.tree_util.tree_flatten((problem.estimator, problem.data))
+    return treedef, tuple(np.shape(x) for x in leaves)
+
+
+def _estimate_one(path: Path, k: int, args, system, sensor, options, seen: dict, out):
+    """Read, prepare, fit, score and write one recording; returns its summary (the
+    recording, the problem and the estimate are dropped on return).
+
+    `seen` holds the last fit's program (`"program"`, `_fit_program`). JAX keeps every
+    program it compiled for as long as the process runs, and a fit's program takes
+    hundreds of MB; a recording whose fit differs from the last one's in a static
+    setting (another sample rate, a window in another bucket of `PAD`)
+    compiles its own. So JAX's in-memory caches are emptied before such a fit: memory
+    holds the programs of one recording, and recordings in a row that share a program
+    keep sharing it (a program dropped comes back from the persistent compilation cache
+    when it is used again).
+    """
+    import jax
+
+    from .._experiments._recorded_push import fit_recording, prepare_recording, score_estimate
     from .._plotting import plot_estimate
     from ._output import save_figure
+
+    rec, repairs = _read(path, args.format, system, sensor)
+    for text in () if repairs is None else repairs.describe():
+        print(f"[estimate] {path.name}: {text}", file=sys.stderr, flush=True)
+    # The window first (prepare_recording is cheap next to the fit), then the data
+    # padded to its bucket.
+    window = prepare_recording(system, rec, **options).window
+    size = _padded(window)
+    problem = prepare_recording(system, rec, num_samples=size, **options)
+    program = _fit_program(problem)
+    if seen.get("program") not in (None, program):
+        jax.clear_caches()
+    new = program != seen.get("program")
+    seen["program"] = program
+    print(
+        f"[estimate] {k + 1}/{len(args.recordings)} {path.name}: fitting "
+        f"{window[1] - window[0] + 1} samples (padded to {size})"
+        + ("; compiling the fit (a minute or more; less from the compile cache)" if new else "")
+        + " ...",
+        file=sys.stderr,
+        flush=True,
+    )
+    estimate = fit_recording(problem)
+    del problem
+    score = score_estimate(estimate, rec, system)
+    summary = estimate_summary(estimate, score, path, repairs=repairs)
+    if out is not None:
+        folder = out / path.stem
+        folder.mkdir(parents=True, exist_ok=True)
+        (folder / "estimate.json").write_text(json.dumps(summary, indent=2) + "\n")
+        write_trajectory(folder / "trajectory.csv", estimate)
+        save_figure(plot_estimate(estimate, rec), folder / "estimate.png")
+    return summary
+
+
+def _run(args) -> int:
+    """`pushjax estimate`: one recording at a time, read, fitted, written and then
+    printed, so that memory holds one recording and the summaries of the others."""
+    from .._experiments._recorded_push import ESTIMATE_PARAMETERS
+    from ._output import writable_directory
     from ._scenario import load_object
 
     fit = tuple(name.strip() for name in args.fit.split(",") if name.strip())
@@ -159,56 +292,21 @@ def _run(args) -> int:
             f"pushjax: error: --fit: {bad[0]!r} is not one of {','.join(ESTIMATE_PARAMETERS)}"
         )
     edge = None if args.edge is None else _edge(args.edge)
+    out = None if args.out is None else writable_directory(args.out, "--out")
     system = load_object(args.scenario)
-    paths = [Path(p) for p in args.recordings]
     sensor = _sensor(args.sensor)
-    recordings = [_read(path, args.format, system, sensor) for path in paths]
     options = dict(edge=edge, fit=fit, loss=ROBUST[args.robust], contact=args.contact)
-    problems = [prepare_recording(system, rec, **options) for rec in recordings]
-    # One compiled fit for all: windows padded to a common length.
-    longest = max(p.window[1] - p.window[0] + 1 for p in problems)
-    size = PAD * -(-longest // PAD)
-    problems = [prepare_recording(system, rec, num_samples=size, **options) for rec in recordings]
-    results = []
-    for k, (path, rec, problem) in enumerate(zip(paths, recordings, problems, strict=True)):
-        print(
-            f"[estimate] {k + 1}/{len(paths)} {path.name}: fitting "
-            f"{problem.window[1] - problem.window[0] + 1} samples"
-            + (" (the first compiles the fit: a few minutes)" if k == 0 else "")
-            + " ...",
-            file=sys.stderr,
-            flush=True,
-        )
-        estimate = fit_recording(problem)
-        score = score_estimate(estimate, rec, system)
-        summary = estimate_summary(estimate, score, path)
+    results, seen = [], {}
+    for k, path in enumerate(Path(p) for p in args.recordings):
+        summary = _estimate_one(path, k, args, system, sensor, options, seen, out)
         results.append(summary)
-        if args.out:
-            out = Path(args.out) / path.stem
-            out.mkdir(parents=True, exist_ok=True)
-            (out / "estimate.json").write_text(json.dumps(summary, indent=2) + "\n")
-            write_trajectory(out / "trajectory.csv", estimate)
-            save_figure(plot_estimate(estimate, rec), out / "estimate.png")
+        warning = _status_warning(path.name, summary)
+        if warning is not None:
+            print(warning, file=sys.stderr, flush=True)
+        if not args.json:
+            print(_result_line(summary), flush=True)
     if args.json:
         print(json.dumps({"recordings": results}, indent=2))
-    else:
-        for r in results:
-            line = (
-                f"{Path(r['file']).name}: edge {r['edge']}, u0 = {r['u0']:.4g} "
-                f"± {r['u0_stderr'] if r['u0_stderr'] is None else format(r['u0_stderr'], '.2g')}"
-                f" cm, final pose x = {r['final_pose']['x']:.4g} cm, y = "
-                f"{r['final_pose']['y']:.4g} cm, theta = "
-                f"{math.degrees(r['final_pose']['theta']):.4g} deg; {','.join(r['status'])}"
-            )
-            if "score" in r:
-                s = r["score"]
-                line += (
-                    f"; final error {s['final_position_error_cm']:.3g} cm, "
-                    f"{s['final_yaw_error_deg']:.3g} deg (object-does-not-move: "
-                    f"{s['baseline']['final_position_error_cm']:.3g} cm, "
-                    f"{s['baseline']['final_yaw_error_deg']:.3g} deg)"
-                )
-            print(line)
     return 0
 
 
@@ -221,9 +319,11 @@ def register(subparsers) -> None:
             "the initial contact angle), with the parameters in --fit, on the raw force "
             "readings, with the scenario's object, finger and friction (its [push] and "
             "[initial] are not needed). RECORDING is pushjax's CSV (t, finger_x, finger_y, "
-            "raw_x, raw_y) or an MIT Push JSON file. Recordings share one compiled fit and "
-            "are each estimated on their own. Exit code 2 on a bad scenario, recording or "
-            "option."
+            "raw_x, raw_y) or an MIT Push JSON file (out-of-order motion-capture stamps put "
+            "in order, as stderr reports). Recordings are estimated one after another, each "
+            "on its own; those whose windows round up to the same multiple of 50 samples "
+            "share one compiled fit. Exit code 2 on a bad scenario, recording or option, "
+            "--out not writable included (checked first)."
         ),
     )
     p.add_argument("scenario", metavar="SCENARIO.toml")
@@ -241,9 +341,10 @@ def register(subparsers) -> None:
     )
     p.add_argument(
         "--fit",
-        default="u0,bias",
+        default="u0,mu,bias",
         metavar="u0,mu,mu_c,pressure,bias,...",
-        help="unknowns besides u0 (default u0,bias); from "
+        help="unknowns besides u0 (default u0,mu,bias: the scenario's friction values are "
+        "guesses); from "
         + ",".join(("u0", "s0", "mu", "mu_c", "pressure", "bias", "rotation", "gain")),
     )
     p.add_argument(
@@ -263,6 +364,11 @@ def register(subparsers) -> None:
         help="the force sensor of pushjax CSV recordings, as pushjax calibrate wrote it "
         "(default: raw readings are the force on the finger)",
     )
-    p.add_argument("--out", metavar="DIR", help="write DIR/<recording>/estimate.json, ...")
+    p.add_argument(
+        "--out",
+        metavar="DIR",
+        help="write DIR/<recording>/estimate.json, trajectory.csv and estimate.png (DIR is "
+        "created and checked before anything is read)",
+    )
     p.add_argument("--json", action="store_true", help="print the results as JSON on stdout")
     p.set_defaults(run=_run)

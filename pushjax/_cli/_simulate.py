@@ -6,17 +6,22 @@ import csv
 import io
 import json
 import sys
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .._simulation import TRAJECTORY_COLUMNS, Outcome, Trajectory
 from ._main import CLIError
+
+if TYPE_CHECKING:
+    from .._simulation import Trajectory
 
 __all__ = ["register", "summarise", "write_trajectory_csv"]
 
 
 def trajectory_rows(traj: Trajectory) -> list[list]:
     """Valid rows of a single trajectory: `TRAJECTORY_COLUMNS` then `outcome`."""
+    from .._simulation import TRAJECTORY_COLUMNS, Outcome
+
     cols = {k: np.asarray(v) for k, v in traj.columns().items()}
     valid = np.asarray(traj.valid)
     outcome = Outcome(int(traj.outcome)).label
@@ -29,6 +34,8 @@ def trajectory_rows(traj: Trajectory) -> list[list]:
 
 def write_trajectory_csv(traj: Trajectory, file) -> int:
     """Write the CSV (header, then one row per valid sample); returns the row count."""
+    from .._simulation import TRAJECTORY_COLUMNS
+
     writer = csv.writer(file, lineterminator="\n")
     writer.writerow([*TRAJECTORY_COLUMNS, "outcome"])
     rows = trajectory_rows(traj)
@@ -39,6 +46,8 @@ def write_trajectory_csv(traj: Trajectory, file) -> int:
 
 def summarise(traj: Trajectory) -> dict:
     """A JSON-ready summary of one simulated push."""
+    from .._simulation import Outcome
+
     final = np.asarray(traj.final_state)
     return {
         "outcome": Outcome(int(traj.outcome)).label,

@@ -14,7 +14,6 @@ from pathlib import Path
 import numpy as np
 
 from ._main import CLIError
-from ._timing import compile_timer
 
 __all__ = ["register"]
 
@@ -171,6 +170,7 @@ def run_table1(args) -> dict:
 
     from .._experiments import table1
     from .._sensing import AngleSensor
+    from ._timing import compile_timer
 
     estimators = ESTIMATOR_SETS.get(args.estimator, (args.estimator,))
     base = _base_system(args)
@@ -282,24 +282,16 @@ def _stdout_to_stderr(active: bool):
 
 
 def _run(args) -> int:
+    """Run the table, write `--out`'s files, then print (a closed stdout loses no file)."""
+    from ._output import writable_directory
+
+    if args.out and not args.distributed:  # with --distributed, process 0 alone writes
+        writable_directory(args.out, "--out")
     doc = run_table1(args)
     import jax
 
     if jax.process_index() != 0:  # --distributed: process 0 prints and writes
         return 0
-    text = format_table(doc["rows"], doc["settings"])
-    if args.json:
-        print(json.dumps(doc, indent=2))
-    else:
-        print(text)
-        print("\nChoices the paper leaves open:")
-        for key, value in CHOICES.items():
-            print(f"  {key}: {value}")
-        print(
-            f"\nwall time {doc['wall_s']:.1f} s: compiling {doc['compile_s']:.1f} s "
-            f"(tracing, lowering, compiling or loading from the cache), running "
-            f"{doc['run_s']:.1f} s"
-        )
     if args.out:
         out = Path(args.out)
         out.mkdir(parents=True, exist_ok=True)
@@ -310,6 +302,18 @@ def _run(args) -> int:
 
         save_figure(plot_table1(doc["rows"]), out / "table1.png")
         print(f"[table1] wrote {out}/table1.csv, table1.json, table1.png", file=sys.stderr)
+    if args.json:
+        print(json.dumps(doc, indent=2))
+    else:
+        print(format_table(doc["rows"], doc["settings"]))
+        print("\nChoices the paper leaves open:")
+        for key, value in CHOICES.items():
+            print(f"  {key}: {value}")
+        print(
+            f"\nwall time {doc['wall_s']:.1f} s: compiling {doc['compile_s']:.1f} s "
+            f"(tracing, lowering, compiling or loading from the cache), running "
+            f"{doc['run_s']:.1f} s"
+        )
     return 0
 
 

@@ -16,10 +16,13 @@ from ._recorded_push import ESTIMATE_PARAMETERS as ESTIMATE_PARAMETERS
 from ._recorded_push import PushEstimate as PushEstimate
 from ._recorded_push import PushRecording as PushRecording
 from ._recorded_push import RecordingProblem as RecordingProblem
+from ._recorded_push import crop_mitpush as crop_mitpush
+from ._recorded_push import crop_recording as crop_recording
 from ._recorded_push import csv_push_recording as csv_push_recording
 from ._recorded_push import estimate_recording as estimate_recording
 from ._recorded_push import fit_recording as fit_recording
 from ._recorded_push import mitpush_recording as mitpush_recording
+from ._recorded_push import motion_span as motion_span
 from ._recorded_push import prepare_recording as prepare_recording
 from ._recorded_push import score_estimate as score_estimate
 from ._recorded_push import true_contact as true_contact

@@ -4,6 +4,10 @@ A recording gives the finger path and the force readings of one push of a known
 object (`PushRecording`; pushjax's CSV or an MIT Push file, converted by the CLI).
 `estimate_recording` answers where the object is and how it moves:
 
+0. **The crop.** The recording is cut to the finger's motion with `CROP_MARGIN`
+   (0.25 s) of rest before and after (`crop_mitpush`, `crop_recording`): rests of
+   any length change neither the window nor the result, and a long file costs no
+   more than its push.
 1. **The push.** The finger path is a `pushjax.Push`: exactly
    (`pushjax.push_from_positions`) when the positions are exact, otherwise by the
    least-squares smoothing fit `pushjax.fit_push` (noisy tip positions).
@@ -36,6 +40,10 @@ object (`PushRecording`; pushjax's CSV or an MIT Push file, converted by the CLI
 5. **The answer.** The world pose (centroid and rotation of the scenario's vertices),
    the contact state and the centroid velocity along the window, with standard
    errors (delta method on the Laplace covariance).
+6. **The checks** (`_recording_checks`): the standard errors are widened by the
+   residuals' correlation in time, and the status flags what the fit cannot vouch
+   for (`not_identified`, `model_mismatch`, `short_window`, `left_contact`,
+   `ambiguous`), each with a sentence; `ok` only when none fired.
 
 **Scoring** (`score_estimate`). Where the recording has the object's true pose, the
 errors are taken at the samples of the window where it is valid: the final position
@@ -47,6 +55,7 @@ keeps the first true pose of the window and guesses $u_0$ at the middle of the e
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 
@@ -75,16 +84,27 @@ from .._sensing._force_sensor import ForceSensor, sensor_force
 from .._sensing._mitpush import MITPush, align_mitpush
 from .._sensing._push_fit import fit_push
 from .._sensing._recording import Recording, RecordingError
+from ._recording_checks import (
+    MISMATCH_TAU,
+    SHORT_FRACTION,
+    ambiguous_minima,
+    contact_left,
+    long_run_variance_ratio,
+    unidentified_parameters,
+)
 
 __all__ = [
     "ESTIMATE_PARAMETERS",
     "PushEstimate",
     "PushRecording",
     "RecordingProblem",
+    "crop_mitpush",
+    "crop_recording",
     "csv_push_recording",
     "estimate_recording",
     "fit_recording",
     "mitpush_recording",
+    "motion_span",
     "prepare_recording",
     "score_estimate",
     "true_contact",
@@ -117,6 +137,17 @@ _REPORT_NAMES = {
 MIN_WINDOW = 20
 #: The noise guess (dyn) when the recording has no still samples before the push.
 DEFAULT_FORCE_NOISE = 5000.0
+#: Rest kept before and after the finger's motion when a recording is cropped (s):
+#: enough still readings for the bias (60 at 250 Hz), and no more, so that a long
+#: rest changes nothing (`crop_mitpush`).
+CROP_MARGIN = 0.25
+#: MIT Push files are resampled at their tip rate rounded to a multiple of this (Hz).
+RATE_QUANTUM = 10.0
+#: The span (s) over which the finger's displacement tells motion from rest.
+MOTION_WINDOW = 0.1
+#: Extra span (s) of the wrench and pose streams in a crop: their clocks are off the
+#: tip clock by a few ms.
+CLOCK_SLACK = 0.05
 
 
 @dataclass(frozen=True)
@@ -148,7 +179,7 @@ class PushRecording:
 
 @dataclass(frozen=True)
 class PushEstimate:
-    """The answer of `estimate_recording` for one recording (NumPy; cm, s, rad, dyn).
+    r"""The answer of `estimate_recording` for one recording (NumPy; cm, s, rad, dyn).
 
     - `edge`, `edge_probabilities` (`{edge: p}`, or None for a known edge).
     - `params`: `{name: (value, stderr)}` of every unknown (`s0`, `u0` in cm, `mu`,
@@ -159,8 +190,16 @@ class PushEstimate:
     - `force`, `predicted_force`: `(K, 2)` measured and fitted world force on the
       finger (bias removed), dyn; `force_valid` `(K,)`.
     - `loss`: the minimised cost (the robust χ² of the whitened residuals);
-      `samples_used`; `force_noise` (dyn); `status`: labels (`"ok"` or
-      `MLEStatus` flags); `window`: the first and last sample index used.
+      `samples_used`; `force_noise` (dyn); `window`: the first and last sample index
+      used.
+    - `status`: labels, `("ok",)` or the flags of `pushjax._experiments._recording_checks`
+      (`not_identified`, `model_mismatch`, `short_window`, `left_contact`,
+      `ambiguous`) and of `MLEStatus` (`at_bound`, `ill_conditioned`, `failed`);
+      `status_messages`: one sentence for each flag, saying what fired and why.
+    - `stderr_inflation`: the factor $\sqrt{\max(1, \tau)}$ by which every standard
+      error above was multiplied (τ, the residuals' long-run variance ratio, is
+      `residual_tau`); `alternatives`: `[(u₀, Δχ²), ...]` other contacts the data
+      cannot rule out (`ambiguous`).
     - `source`: the recording's name; `system`: the object with the fitted parameters
       (μ, μ_c, β) and the chosen edge; `push`: the finger motion of the window (t = 0
       at its start).
@@ -186,6 +225,10 @@ class PushEstimate:
     window: tuple
     system: PushSystem = field(repr=False)
     push: Push = field(repr=False)
+    status_messages: tuple = ()
+    stderr_inflation: float = 1.0
+    residual_tau: float = 1.0
+    alternatives: tuple = ()
 
     @property
     def u0(self) -> tuple[float, float]:
@@ -196,13 +239,16 @@ class PushEstimate:
         return self.pose[-1]
 
 
-def csv_push_recording(recording: Recording, sensor: ForceSensor | None = None) -> PushRecording:
+def csv_push_recording(
+    recording: Recording, sensor: ForceSensor | None = None, *, crop: bool = True
+) -> PushRecording:
     """A pushjax CSV recording (`pushjax.read_recording`) as a `PushRecording`.
 
     `sensor` is the force sensor's known calibration (e.g. from `pushjax calibrate`;
-    default the identity). The CSV has no true pose, so there is no score.
+    default the identity); `crop` cuts it to the push with `CROP_MARGIN` s of rest
+    (`crop_recording`; default True). The CSV has no true pose, so there is no score.
     """
-    return PushRecording(
+    out = PushRecording(
         t=recording.t,
         finger=recording.finger,
         raw=recording.raw,
@@ -210,21 +256,130 @@ def csv_push_recording(recording: Recording, sensor: ForceSensor | None = None) 
         sensor=ForceSensor() if sensor is None else sensor,
         source=recording.source,
     )
+    return crop_recording(out) if crop else out
 
 
-def mitpush_recording(push: MITPush, system: PushSystem, **align) -> PushRecording:
+def motion_span(t, positions) -> tuple[float, float] | None:
+    r"""The times `(first, last)` of the finger's motion in a path, or None if it never
+    moves; the crop of `crop_mitpush` and `crop_recording`.
+
+    The finger moves at sample k when its displacement over the next `MOTION_WINDOW`
+    s, $\lVert p_{k+w} - p_k\rVert$, exceeds a quarter of the largest such
+    displacement: a threshold set by the push itself, so that position jitter at rest
+    and the length of the rests do not move it. `first` and `last` are the centres of
+    the first and the last such window: within a few hundredths of a second of the
+    motion's start and end at the speeds of a push. `t` `(N,)` increasing (s),
+    `positions` `(N, 2)`.
+    """
+    t = np.asarray(t, float)
+    p = np.asarray(positions, float)
+    if t.shape[0] < 3:
+        return None
+    period = float(np.median(np.diff(t)))
+    w = max(1, int(round(MOTION_WINDOW / period)))
+    if t.shape[0] <= w:
+        return None
+    d = np.linalg.norm(p[w:] - p[:-w], axis=1)
+    top = float(d.max())
+    if not top > 0:
+        return None
+    moving = np.flatnonzero(d > 0.25 * top)
+    return float(t[moving[0] + w // 2]), float(t[moving[-1] + w // 2])
+
+
+def crop_mitpush(push: MITPush, margin: float = CROP_MARGIN) -> MITPush:
+    """`push` cut to the finger's motion (`motion_span` of its tip stream) with `margin`
+    s of rest before and after, each stream by its own stamps (the wrench and pose
+    streams `CLOCK_SLACK` s wider, for their clock offsets).
+
+    The rest beyond the margin tells the estimate nothing that the margin does not
+    (the bias is constant), so cropping makes the result independent of how long the
+    recording rests, and the memory and time of the fit independent of its length.
+    Unchanged when the finger never moves or the recording is shorter.
+    """
+    span = motion_span(push.tip[:, 0], push.tip[:, 1:3])
+    if span is None:
+        return push
+    lo, hi = span[0] - margin, span[1] + margin
+
+    def cut(rows, slack):
+        keep = (rows[:, 0] >= lo - slack) & (rows[:, 0] <= hi + slack)
+        return rows if keep.all() else rows[keep]
+
+    tip = cut(push.tip, 0.0)
+    if tip.shape[0] == push.tip.shape[0]:
+        return push
+    return dataclasses.replace(
+        push,
+        tip=tip,
+        wrench=cut(push.wrench, CLOCK_SLACK),
+        object_pose=cut(push.object_pose, CLOCK_SLACK),
+    )
+
+
+def crop_recording(recording: PushRecording, margin: float = CROP_MARGIN) -> PushRecording:
+    """`recording` cut to the finger's motion with `margin` s of rest before and after
+    (`crop_mitpush` for a `PushRecording`); its `t` restarts at 0 and `t0` moves with it."""
+    span = motion_span(recording.t, recording.finger)
+    if span is None:
+        return recording
+    keep = np.flatnonzero((recording.t >= span[0] - margin) & (recording.t <= span[1] + margin))
+    if keep.size == recording.t.shape[0]:
+        return recording
+    i0, i1 = int(keep[0]), int(keep[-1]) + 1
+    t_start = float(recording.t[i0])
+
+    def part(a):
+        return None if a is None else np.asarray(a)[i0:i1]
+
+    return dataclasses.replace(
+        recording,
+        t=np.asarray(recording.t)[i0:i1] - t_start,
+        finger=part(recording.finger),
+        raw=part(recording.raw),
+        raw_valid=part(recording.raw_valid),
+        t0=recording.t0 + t_start,
+        truth=part(recording.truth),
+        truth_valid=part(recording.truth_valid),
+    )
+
+
+def grid_rate(tip_times) -> float:
+    """The rate (Hz) of the grid an MIT Push file is resampled on: its tip stream's
+    rate (1 / the mean step, steps over 1.5 times the median left out, as
+    `pushjax.align_mitpush` takes it) rounded to a multiple of `RATE_QUANTUM`.
+
+    The dataset's tip streams run at slightly different rates (237.6, 240.2, 242.9 Hz
+    ...); the fit's sample rate is part of its compiled program, so without the
+    rounding every file compiled its own fit. Resampling at a rate within 1 % of the
+    stream's changes the readings by interpolation only."""
+    steps = np.diff(np.asarray(tip_times, float))
+    if steps.size == 0 or not np.all(np.isfinite(steps)):
+        return RATE_QUANTUM
+    period = float(np.mean(steps[steps <= 1.5 * np.median(steps)]))
+    return max(RATE_QUANTUM, RATE_QUANTUM * round(1.0 / (period * RATE_QUANTUM)))
+
+
+def mitpush_recording(
+    push: MITPush, system: PushSystem, *, crop: bool = True, **align
+) -> PushRecording:
     r"""An MIT Push file (`pushjax.read_mitpush`) as a `PushRecording` of `system`'s object.
 
     **Arguments:** `push` (the `pushjax.MITPush`), `system` (the object: its polygon's
-    centroid in its own frame), and `align`, keyword arguments of
-    `pushjax.align_mitpush` (clock offsets, rate, largest gap).
+    centroid in its own frame), `crop` (cut the streams to the push with
+    `CROP_MARGIN` s of rest, `crop_mitpush`; default True), and `align`, keyword
+    arguments of `pushjax.align_mitpush` (clock offsets, rate, largest gap).
 
-    The streams are resampled on the tip clock (`pushjax.align_mitpush`). The
+    The streams are resampled on the tip clock (`pushjax.align_mitpush`), at the tip
+    stream's rate rounded to `RATE_QUANTUM` (`grid_rate`) unless `align` gives one. The
     readings are the world-frame force on the probe with its bias (identity sensor).
     The true pose of the object's frame becomes that of its centroid,
     $p_c = p_o + R(\psi)\,o$ with $o$ = `system.polygon.origin` (the centroid
     in the frame the scenario's vertices are given in) and the yaw ψ.
     """
+    push = crop_mitpush(push) if crop else push
+    if "rate" not in align:
+        align["rate"] = grid_rate(push.tip[:, 0])
     a = align_mitpush(push, **align)
     yaw = a.object_pose[:, 2]
     ox, oy = (float(v) for v in np.asarray(system.polygon.origin))
@@ -330,7 +485,7 @@ def estimate_recording(
     recording: PushRecording,
     *,
     edge=None,
-    fit=("bias",),
+    fit=("mu", "bias"),
     loss: str = "huber",
     contact: str | None = None,
     start_fraction: float = 0.1,
@@ -349,7 +504,9 @@ def estimate_recording(
     - `recording`: the `PushRecording`.
     - `edge`: None (the system's), an edge index, or `"auto"` (every pushable edge,
       weighed by the Laplace evidence).
-    - `fit`: names from `ESTIMATE_PARAMETERS` besides `u0` (default `("bias",)`).
+    - `fit`: names from `ESTIMATE_PARAMETERS` besides `u0` (default `("mu", "bias")`:
+      the support friction and the bias, which a user rarely knows; the scenario's
+      values are only the guesses the fit starts from).
     - `loss`: `"huber"` (default), `"cauchy"` or `"gaussian"`.
     - `contact`: the contact model (`pushjax.MLEEstimator`; default from μ_c).
     - `start_fraction`, `end_fraction`: the window (module docs).
@@ -391,6 +548,7 @@ class RecordingProblem:
     bank: bool
     recording: PushRecording
     push: Push
+    moving_samples: int = 0
 
 
 def prepare_recording(
@@ -398,7 +556,7 @@ def prepare_recording(
     recording: PushRecording,
     *,
     edge=None,
-    fit=("bias",),
+    fit=("mu", "bias"),
     loss: str = "huber",
     contact: str | None = None,
     start_fraction: float = 0.1,
@@ -513,7 +671,11 @@ def prepare_recording(
         starts=starts,
         offset_prior=prior,
     )
-    return RecordingProblem(est, data, (i_s, i_e), edge == "auto", recording, push)
+    in_motion = np.flatnonzero(speed >= 0.01 * peak)
+    moving_samples = int(in_motion[-1] - in_motion[0] + 1)
+    return RecordingProblem(
+        est, data, (i_s, i_e), edge == "auto", recording, push, moving_samples
+    )
 
 
 def fit_recording(problem: RecordingProblem, *, refit_noise: bool = True) -> PushEstimate:
@@ -546,7 +708,10 @@ def fit_recording(problem: RecordingProblem, *, refit_noise: bool = True) -> Pus
             noise = mad
             est = eqx.tree_at(lambda x: x.force_noise, est, jnp.asarray(noise))
             bank_result, best = run(est)
-    return _estimate(est, data, bank_result, best, problem.recording, problem.push, i_s, i_e, noise)
+    estimate = _estimate(
+        est, data, bank_result, best, problem.recording, problem.push, i_s, i_e, noise
+    )
+    return _checked(estimate, est, data, best, problem)
 
 
 @eqx.filter_jit
@@ -580,12 +745,6 @@ def _raw_residuals(est, data, theta, K, valid, bank_result) -> np.ndarray:
     est = _with_edge(est, bank_result)
     predicted = np.asarray(_predict(est, data, theta)["raw"])[:K]
     return (predicted - np.asarray(data.raw)[:K])[valid].reshape(-1)
-
-
-def _status_labels(flags: int) -> tuple[str, ...]:
-    if flags == 0:
-        return ("ok",)
-    return tuple(f.name.lower() for f in MLEStatus if f and flags & f)
 
 
 def _estimate(est, data, bank_result, best, recording, push, i_s, i_e, noise) -> PushEstimate:
@@ -643,10 +802,96 @@ def _estimate(est, data, bank_result, best, recording, push, i_s, i_e, noise) ->
         loss=float(best.cost),
         samples_used=int(np.sum(np.asarray(data.raw_valid)[:K])),
         force_noise=float(noise),
-        status=_status_labels(int(best.status)),
+        status=(),  # `_checked` gives the status
         window=(int(i_s), int(i_e)),
         system=fitted,
         push=est.push,
+    )
+
+
+def _checked(estimate: PushEstimate, est, data, best, problem) -> PushEstimate:
+    r"""`estimate` with the checks of `_recording_checks` applied: its standard errors
+    inflated by $\sqrt{\max(1, τ)}$, and its status flags and their sentences."""
+    i_s, i_e = problem.window
+    K = i_e - i_s + 1
+    valid = np.asarray(data.raw_valid)[:K]
+    period = float(np.asarray(data.times)[1] - np.asarray(data.times)[0])
+    residual = estimate.predicted_force - estimate.force
+    tau = long_run_variance_ratio(residual, valid, period)
+    inflation = math.sqrt(max(1.0, tau))
+    params = {k: (v, se * inflation) for k, (v, se) in estimate.params.items()}
+    labels, messages = [], []
+    flags = int(best.status)
+    system = estimate.system
+    length = float(system.u_hi - system.u_lo)
+    force_scale = float(np.sqrt(np.mean(np.sum(estimate.force[valid] ** 2, axis=1))))
+    problems = unidentified_parameters(
+        params, length, float(system.finger_radius), force_scale
+    )
+    if flags & MLEStatus.AT_BOUND:
+        problems.insert(0, "u0 sits on an end of the edge")
+    if flags & MLEStatus.ILL_CONDITIONED:
+        problems.insert(0, "the information matrix is singular")
+    if problems:
+        labels.append("not_identified")
+        messages.append("not identified: " + "; ".join(dict.fromkeys(problems)))
+    if tau > MISMATCH_TAU:
+        labels.append("model_mismatch")
+        messages.append(
+            f"model mismatch: the force residuals are correlated in time (long-run "
+            f"variance ratio {tau:.3g} > {MISMATCH_TAU:g}): the model misses a trend of "
+            f"the force; standard errors multiplied by {inflation:.3g}"
+        )
+    used, moving = estimate.samples_used, problem.moving_samples
+    if moving and used < SHORT_FRACTION * moving:
+        labels.append("short_window")
+        messages.append(
+            f"short window: {used} force readings used of the {moving} samples while the "
+            f"finger moves (fewer than {SHORT_FRACTION:g} of them)"
+        )
+    # The model's normal force: the force on the finger along -n (n points from the
+    # finger's centre to the contact).
+    normals = np.asarray(
+        jax.vmap(lambda x: contact_frame(system, x[0])[1])(jnp.asarray(estimate.states))
+    )
+    push_force = -np.sum(estimate.predicted_force * normals, axis=1)
+    left = contact_left(
+        estimate.states[:, 1], float(system.u_lo), float(system.u_hi), push_force
+    )
+    if left is not None:
+        labels.append("left_contact")
+        messages.append("left the contact model: " + left)
+    starts = int(est.starts)
+    grid_cost = np.asarray(best.start_cost)
+    rows = grid_cost[: grid_cost.size // starts * starts].reshape(-1, starts)
+    lo = float(est.system.u_lo)
+    cell = length / starts
+    u_grid = lo + cell * (np.arange(starts) + 0.5)
+    alternatives = ambiguous_minima(rows, u_grid, params["u0"][0], float(best.cost), cell)
+    if alternatives:
+        labels.append("ambiguous")
+        messages.append(
+            "ambiguous: the data fit another contact about as well: "
+            + ", ".join(f"u0 = {u:.3g} cm (cost {d:+.3g})" for u, d in alternatives)
+        )
+    for flag, text in (
+        (MLEStatus.AT_BOUND, "at bound: u0 on an end of the edge (the projection is active)"),
+        (MLEStatus.ILL_CONDITIONED, "ill conditioned: JᵀJ is singular"),
+        (MLEStatus.FAILED, "failed: no finite fit"),
+    ):
+        if flags & flag:
+            labels.append(flag.name.lower())
+            messages.append(text)
+    return dataclasses.replace(
+        estimate,
+        params=params,
+        pose_std=estimate.pose_std * inflation,
+        u_std=estimate.u_std * inflation,
+        status=tuple(labels) or ("ok",),
+        status_messages=tuple(messages),
+        stderr_inflation=inflation,
+        residual_tau=tau,
+        alternatives=tuple(alternatives),
     )
 
 
