@@ -482,3 +482,26 @@ def test_a_long_rest_is_cropped_to_the_same_rows():
         rates.add(recorded_push.grid_rate(cropped.tip[:, 0]))
     assert compared >= 1  # the case that matters is checked on at least one file
     assert rates == {240.0}
+
+
+def test_the_window_covers_the_push_of_a_shared_file():
+    """On a shared file (not pushjax's model), the samples counted as the push's are
+    those of the probe's motion in truth.json (start to end, at the 240 Hz grid) to
+    within 0.1 s (two `motion_span` tolerances), and the fit's window covers more than
+    `SHORT_FRACTION` of them: a clean recording is not a `short_window`."""
+    if not (SHARED / "truth.json").is_file():
+        pytest.skip(f"no shared data at {SHARED}")
+    from pushjax._experiments._recording_checks import SHORT_FRACTION
+
+    entry = json.loads((SHARED / "truth.json").read_text())["files"][0]
+    system = pushjax.PushSystem(
+        pushjax.Polygon([[4.5, 4.5], [-4.5, 4.5], [-4.5, -4.5], [4.5, -4.5]]), edge=0,
+        finger_radius=0.475, support_mu=0.3, contact_mu=0.15, mass=837.4,
+    )  # fmt: skip
+    rec = pushjax.mitpush_recording(pushjax.read_mitpush(SHARED / entry["file"]), system)
+    problem = pushjax.prepare_recording(system, rec, edge=int(entry["side"]))
+    duration = entry["push"]["end_unix"] - entry["push"]["start_unix"]
+    rate = 1.0 / float(rec.t[1] - rec.t[0])
+    assert abs(problem.moving_samples - duration * rate) <= 0.1 * rate, problem.moving_samples
+    used = int(np.sum(np.asarray(problem.data.raw_valid)))
+    assert used > SHORT_FRACTION * problem.moving_samples

@@ -540,7 +540,8 @@ def estimate_recording(
 class RecordingProblem:
     """A recording made ready for the fit (`prepare_recording`): the estimator on the
     window's push, its data (padded), the window `(i_s, i_e)`, whether to run the edge
-    bank, the noise guess, and the recording and its full push."""
+    bank, the recording and its full push, and `moving_samples`, the samples during
+    which the finger moves (`motion_span`; `short_window` counts against it)."""
 
     estimator: MLEEstimator
     data: MLEData
@@ -671,8 +672,10 @@ def prepare_recording(
         starts=starts,
         offset_prior=prior,
     )
-    in_motion = np.flatnonzero(speed >= 0.01 * peak)
-    moving_samples = int(in_motion[-1] - in_motion[0] + 1)
+    # The push's samples, from the finger's path itself (the smoothed push's speed
+    # need not fall to zero in the rests of a cropped recording).
+    span = motion_span(t, recording.finger)
+    moving_samples = 0 if span is None else int(np.sum((t >= span[0]) & (t <= span[1])))
     return RecordingProblem(
         est, data, (i_s, i_e), edge == "auto", recording, push, moving_samples
     )
