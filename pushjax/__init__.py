@@ -34,9 +34,11 @@ from ._model import world_vertices as world_vertices
 from ._simulation import TRAJECTORY_COLUMNS as TRAJECTORY_COLUMNS
 from ._simulation import Outcome as Outcome
 from ._simulation import Trajectory as Trajectory
+from ._simulation import grid_substeps as grid_substeps
 from ._simulation import held_sample as held_sample
 from ._simulation import simulate as simulate
 from ._simulation import simulate_batch as simulate_batch
+from ._simulation import simulate_grid as simulate_grid
 from ._simulation import stack as stack
 
 # isort: split

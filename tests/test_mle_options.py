@@ -39,6 +39,8 @@ def test_contact_defaults_to_coulomb_for_finite_friction():
         (_system(0.2), dict(loss="l1"), "mle.loss"),
         (_system(0.2), dict(loss="huber", loss_scale=0.0), "mle.loss_scale"),
         (_system(0.2), dict(loss_scale=2.0), "gaussian loss has no scale"),
+        (_system(0.2), dict(forward="fixed"), "mle.forward: must be one of"),
+        (_system(0.0), dict(forward="grid"), "'grid' is a forward model of Coulomb contact"),
         (_system(0.2), dict(offset_prior=([0, 0], [1, 1])), "needs 'force_offset'"),
         (
             _system(0.2),

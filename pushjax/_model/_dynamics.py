@@ -345,7 +345,7 @@ def sliding_denominator(system: PushSystem, mode, u) -> Array:
 
 
 def select_mode(
-    system: PushSystem, state: ContactState, v_F, a_F, slip_tol=SLIP_TOLERANCE
+    system: PushSystem, state: ContactState, v_F, a_F, slip_tol=SLIP_TOLERANCE, *, friction=None
 ) -> Array:
     """Choose the contact mode at a state (the paper's Section 5; docs: Model, "Choosing
     the mode, and events").
@@ -356,6 +356,7 @@ def select_mode(
     - `state`: `(4,)` reduced state $(s, u, \\omega, v_T)$ (cm, cm, rad/s, cm/s).
     - `v_F`, `a_F`: `(2,)` finger velocity (cm/s) and acceleration (cm/s²), world frame.
     - `slip_tol`: relative slip below which the contact counts as not slipping.
+    - `friction`: see `sliding_vector_field`.
 
     **Returns** the `pushjax.Mode` as an `int32` scalar, chosen by:
 
@@ -369,7 +370,7 @@ def select_mode(
     """
     mu_c = system.contact_mu
     slip = slip_velocity(system, state, v_F)
-    _, f_roll = mode_vector_field(system, Mode.ROLLING, state, v_F, a_F)
+    _, f_roll = mode_vector_field(system, Mode.ROLLING, state, v_F, a_F, friction=friction)
     cone_ok = jnp.abs(f_roll.tangential) <= mu_c * f_roll.normal
     slide_by_force = jnp.where(f_roll.tangential > 0, Mode.SLIDING_NEGATIVE, Mode.SLIDING_POSITIVE)
     stuck = jnp.where(cone_ok | jnp.isinf(mu_c), Mode.ROLLING, slide_by_force)

@@ -72,12 +72,13 @@ class Condition(enum.IntEnum):
     PAINLEVE = 6  # margin - (ρ² + u (u + σ μ_c d)), sliding: the mode becoming ill-posed
 
 
-def violations(system: PushSystem, mode, y, v_F, a_F) -> Array:
+def violations(system: PushSystem, mode, y, v_F, a_F, *, friction=None) -> Array:
     r"""The event conditions `(len(Condition),)` of `mode` at the state `y`, indexed by `Condition`.
 
     `v_F`, `a_F` are the world-frame finger velocity (cm/s) and acceleration (cm/s²).
     Inactive conditions (the cone outside rolling, the slip and the Painlevé
-    denominator outside sliding) are -1.
+    denominator outside sliding) are -1. `friction`: as for `pushjax.mode_vector_field`
+    (e.g. support friction already evaluated at `y`).
 
     - Edge ends: $u_{lo} - u$ and $u - u_{hi}$ (cm).
     - Separation: $-f_n$ (cm/s², per unit mass).
@@ -90,7 +91,7 @@ def violations(system: PushSystem, mode, y, v_F, a_F) -> Array:
       $\epsilon$ = `PAINLEVE_MARGIN`. Where $D$ reaches zero, $\dot\omega$ and $f_n$
       diverge: the sliding mode has no solution past it (Painlevé's paradox).
     """
-    _, force = mode_vector_field(system, mode, y, v_F, a_F)
+    _, force = mode_vector_field(system, mode, y, v_F, a_F, friction=friction)
     mu_c = system.contact_mu
     rolling = mode == Mode.ROLLING
     sliding = (mode == Mode.SLIDING_POSITIVE) | (mode == Mode.SLIDING_NEGATIVE)

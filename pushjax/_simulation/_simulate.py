@@ -477,12 +477,16 @@ def _segment_outcome(end: _SegmentEnd, which, duration):
     return end.failed | ending | completed, outcome
 
 
-def _finish(system: PushSystem, push: Push, ts, final: _Carry) -> Trajectory:
+def _finish(
+    system: PushSystem, push: Push, ts, final: _Carry, forces=None, final_force=None
+) -> Trajectory:
     """The `Trajectory` from the loop's final carry.
 
     A push still going after its segment budget is `TOO_MANY_SWITCHES`. A push that
     ended early gets one more sample, exactly at its end time, so the trajectory shows
-    where it stopped; samples past it hold the final state.
+    where it stopped; samples past it hold the final state. `forces` `(N, 2)` and
+    `final_force` `(2,)`: the contact forces per unit mass at the samples and at the
+    end, where the caller has them (`trajectory`'s `forces`).
     """
     outcome = jnp.where(final.done, final.outcome, Outcome.TOO_MANY_SWITCHES)
     num_samples = ts.shape[0]
@@ -494,6 +498,8 @@ def _finish(system: PushSystem, push: Push, ts, final: _Carry) -> Trajectory:
     held = ~valid | end_row
     states = jnp.where(held[:, None], final.y, final.samples)
     modes = jnp.where(held, final.mode, final.sample_modes)
+    if forces is not None:
+        forces = jnp.where(held[:, None], final_force, forces)
     return trajectory(
         system,
         push,
@@ -505,4 +511,5 @@ def _finish(system: PushSystem, push: Push, ts, final: _Carry) -> Trajectory:
         end_time=final.t,
         final_state=final.y,
         num_switches=final.switches,
+        forces=forces,
     )

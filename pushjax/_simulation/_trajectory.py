@@ -8,7 +8,7 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 
-from .._model._dynamics import mode_vector_field, world_pose
+from .._model._dynamics import ContactForce, mode_vector_field, world_pose
 from .._model._push import Push, finger_motion
 from .._model._system import PushSystem
 from .._types import Array
@@ -92,6 +92,7 @@ def trajectory(
     end_time,
     final_state: Array,
     num_switches,
+    forces: Array | None = None,
 ) -> Trajectory:
     """Assemble a `Trajectory` from the states `(N, 4)` and modes `(N,)` at times `ts`.
 
@@ -99,12 +100,18 @@ def trajectory(
     finger position $p_F(t)$) and the contact force of the sample's mode, scaled from
     per unit mass (cm/s²) to dyn by the object's mass. The finger inputs are read at
     `min(t, end_time)`, so the hold samples after an early end show the final force.
+    `forces`: `(N, 2)` those contact forces `(f_n, f_t)` per unit mass, where the
+    caller has them already (the grid simulator evaluates them in its steps), in
+    place of evaluating them here.
     """
     p_F, v_F, a_F = jax.vmap(finger_motion, in_axes=(None, 0))(push, jnp.minimum(ts, end_time))
     pose = jax.vmap(world_pose, in_axes=(None, 0, 0))(system, states, p_F)
-    _, force = jax.vmap(mode_vector_field, in_axes=(None, 0, 0, 0, 0))(
-        system, modes, states, v_F, a_F
-    )
+    if forces is None:
+        _, force = jax.vmap(mode_vector_field, in_axes=(None, 0, 0, 0, 0))(
+            system, modes, states, v_F, a_F
+        )
+    else:
+        force = ContactForce(forces[:, 0], forces[:, 1])
     return Trajectory(
         t=ts,
         s=states[:, 0],

@@ -28,7 +28,11 @@ with the whitened residuals $r_i = (\text{model}_i - \text{reading}_i)/\sigma$ o
 valid samples (invalid ones are 0, whatever their value). The model is one diffrax
 solve from $t = 0$ (Tsit5, PID steps landing on the finger's acceleration jumps),
 evaluated at the samples by its dense output; for Coulomb contact it is
-`pushjax.simulate` sampled on the data's uniform grid.
+`pushjax.simulate` sampled on the data's uniform grid, or with `forward="grid"`
+`pushjax.simulate_grid`: fixed Runge–Kutta steps synchronous with the samples, the
+contact mode chosen at each step's start (its program compiles several times faster;
+its contact force is within a percent or two of a force sensor's noise of the
+simulator's).
 
 **Robust losses.** `loss="huber"` or `"cauchy"` replaces $\tfrac12 r_i^2$ by
 $\rho(r_i)$ (Huber 1964: $r^2/2$ for $|r| \le k$, $k|r| - k^2/2$ beyond; Cauchy:
@@ -64,9 +68,12 @@ switches between sticking and sliding at events whose times depend on $\theta$:
 `pushjax.simulate` locates them by a root find, which diffrax differentiates
 implicitly, so $J$ includes the motion of the switch times; the mode sequence itself
 is held fixed within one derivative (a switch that appears or vanishes is a kink of
-the cost). Samples after the plant leaves the model (contact off the edge,
-separation) must be marked invalid by the caller, as `pushjax.plant_record` does;
-with Coulomb contact, samples after the simulated push ends hold its final state.
+the cost). With `forward="grid"` the mode of each step is held fixed, and $J$ leaves
+out the motion of a switch time (a term of the order of one step's change of the
+vector field; an end's motion is in it). Samples after the plant leaves the model
+(contact off the edge, separation) must be marked invalid by the caller, as
+`pushjax.plant_record` does; with Coulomb contact, samples after the simulated push
+ends hold its final state.
 
 **Uncertainty.** The Laplace approximation of the posterior (flat prior) at the
 estimate is Gaussian with covariance $\Sigma = (J^\top J)^{-1}$ (the Gauss–Newton

@@ -6,6 +6,7 @@ from __future__ import annotations
 from typing import ClassVar
 
 import equinox as eqx
+import jax
 import jax.numpy as jnp
 import numpy as np
 
@@ -13,10 +14,12 @@ from ..._errors import InputError
 from ..._model._push import Push
 from ..._model._system import PushSystem, known_contact
 from ..._sensing._force_sensor import ForceSensor
+from ..._simulation._grid import grid_substeps
 from ..._types import Array
 from .._base import AbstractEstimator, EstimatorRun, positive_number
 from ._online import mle_estimate
 from ._parameters import (
+    FORWARDS,
     INITIALS,
     LOSSES,
     MEASUREMENTS,
@@ -45,6 +48,15 @@ class MLEEstimator(AbstractEstimator):
       supports the all-samples fits (`mle_fit`, `mle_edge_bank`) and the linearised
       on-line updates (`online="linearised"`), not the refit ones; its data must be
       sampled uniformly from t = 0.
+    - `forward`: the forward model of Coulomb contact: `"events"` (default:
+      `pushjax.simulate`, adaptive steps, its mode switches and ends located by root
+      finding) or `"grid"` (`pushjax.simulate_grid`: fixed Runge–Kutta steps
+      synchronous with the samples, the contact mode chosen at each step's start;
+      `grid_substeps` steps per sample interval, from the support friction's stiffness
+      at the push's starting speed, `pushjax.grid_substeps`, so the push must be
+      concrete). The grid's program compiles several times faster; its contact force
+      is within a percent or two of a force sensor's noise of `"events"`. Frictionless
+      and rolling contact have one solve without events and take only `"events"`.
     - `initial`: `"rest"` (default; unknowns $s_0, u_0$) or `"full"` (the whole $x_0$).
     - `fit`: extra unknowns, a tuple of names from `PARAMETERS` (default none).
     - `measurement`: `"angle"` (default: the contact readings $\tilde s$), `"force"`
@@ -121,6 +133,8 @@ class MLEEstimator(AbstractEstimator):
     loss: str = eqx.field(static=True)
     loss_scale: float | None = eqx.field(static=True)
     online: str = eqx.field(static=True)
+    forward: str = eqx.field(static=True)
+    grid_substeps: int = eqx.field(static=True)
 
     def __init__(
         self,
@@ -151,6 +165,7 @@ class MLEEstimator(AbstractEstimator):
         offset_prior=None,
         s0_prior=None,
         online: str = "refit",
+        forward: str = "events",
     ):
         self.system = system
         self.push = push
@@ -228,6 +243,23 @@ class MLEEstimator(AbstractEstimator):
         if online not in ONLINE:
             raise InputError(f"mle.online: must be one of {ONLINE}, got {online!r}")
         self.online = online
+        if forward not in FORWARDS:
+            raise InputError(f"mle.forward: must be one of {FORWARDS}, got {forward!r}")
+        if forward == "grid" and self.contact != "coulomb":
+            raise InputError(
+                f"mle.forward: 'grid' is a forward model of Coulomb contact; the contact is "
+                f"{self.contact}, whose one solve has no events (use 'events')"
+            )
+        self.forward = forward
+        self.grid_substeps = 0
+        if forward == "grid":
+            try:
+                self.grid_substeps = grid_substeps(system, push, 1.0 / self.sample_rate)
+            except (jax.errors.TracerArrayConversionError, jax.errors.ConcretizationTypeError):
+                raise InputError(
+                    "mle.forward: 'grid' sets its steps from the push and support_mu, "
+                    "which must be concrete (construct the estimator outside jit)"
+                ) from None
         if loss not in LOSSES:
             raise InputError(f"mle.loss: must be one of {tuple(LOSSES)}, got {loss!r}")
         self.loss = loss

@@ -13,6 +13,7 @@ from ..._model._dynamics import contact_frame, frictionless_vector_field, rollin
 from ..._model._push import finger_motion, jump_times
 from ..._model._system import PushSystem
 from ..._sensing._force_sensor import ForceSensor, finger_force, sensor_from_arrays, sensor_reading
+from ..._simulation._grid import simulate_grid
 from ..._simulation._simulate import simulate
 from ..._simulation._solve import solve_fixed_mode
 from ..._simulation._trajectory import Outcome
@@ -70,22 +71,34 @@ def _model(est: MLEEstimator, theta: Array, times: Array, t1):
 
 
 def _coulomb_model(est: MLEEstimator, system: PushSystem, parts, times: Array, t1):
-    """`_model` for Coulomb contact: `pushjax.simulate` on `linspace(0, t1, K)`.
+    """`_model` for Coulomb contact: `pushjax.simulate` (`forward="events"`) or
+    `pushjax.simulate_grid` (`"grid"`) on `linspace(0, t1, K)`.
 
     The data's `times` must be that grid (the caller's promise; `MLEEstimator`). After
     an early end (an event) the samples hold the final state and force.
     """
-    traj = simulate(
-        system,
-        est.push,
-        _initial_state(est, parts["state"]),
-        t1,
-        num_samples=times.shape[0],
-        rtol=est.rtol,
-        atol=est.atol,
-        max_steps=est.max_steps,
-        adjoint=diffrax.ForwardMode(),
-    )
+    x0 = _initial_state(est, parts["state"])
+    if est.forward == "grid":
+        traj = simulate_grid(
+            system,
+            est.push,
+            x0,
+            t1,
+            num_samples=times.shape[0],
+            substeps=est.grid_substeps,
+        )
+    else:
+        traj = simulate(
+            system,
+            est.push,
+            x0,
+            t1,
+            num_samples=times.shape[0],
+            rtol=est.rtol,
+            atol=est.atol,
+            max_steps=est.max_steps,
+            adjoint=diffrax.ForwardMode(),
+        )
     states = jnp.stack([traj.s, traj.u, traj.omega, traj.v_T], axis=-1)
     forces = jnp.stack([traj.f_n, traj.f_t], axis=-1)
     failed = (traj.outcome == Outcome.SOLVER_FAILED) | (traj.outcome == Outcome.INVALID_INITIAL)

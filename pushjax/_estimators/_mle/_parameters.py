@@ -35,6 +35,10 @@ LINEARISED_RESTARTS = 3
 #: only keeps an early, nearly singular information matrix from giving a wild step.
 LINEARISED_DAMPING = 1e-9
 MEASUREMENTS = ("angle", "force", "both")
+#: The forward models of Coulomb contact (`MLEEstimator.forward`): `pushjax.simulate`
+#: (adaptive steps, events located by root finding) or `pushjax.simulate_grid` (fixed
+#: Runge–Kutta steps synchronous with the samples).
+FORWARDS = ("events", "grid")
 #: The losses of a residual and their default scales k (in σ): 95% efficiency at the
 #: Gaussian (Huber 1964; Holland and Welsch 1977).
 LOSSES = {"gaussian": None, "huber": 1.345, "cauchy": 2.3849}
