@@ -45,6 +45,7 @@ ROOT = HERE.parent
 #: no long one is left running alone at the end.
 BENCHMARKS = (
     "estimate_mitpush",
+    "estimate_mismatch",
     "estimators",
     "simulate",
     "theorem3",

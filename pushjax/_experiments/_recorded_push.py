@@ -30,7 +30,8 @@ object (`PushRecording`; pushjax's CSV or an MIT Push file, converted by the CLI
    centre, up to the friction angle).
 4. **The fit.** `pushjax.MLEEstimator` on the raw force readings
    (`measurement="force"`), Coulomb contact when the scenario's μ_c is finite and
-   nonzero (sliding and sticking with their switches), a robust loss (default Huber),
+   nonzero (sliding and sticking with their switches; on the fixed grid of
+   `pushjax.simulate_grid`, `forward="grid"`), a robust loss (default Huber),
    the unknowns $s_0$, $u_0$ and `fit` (e.g. μ, μ_c, the pressure share, the bias),
    on the known edge (`mle_fit`) or every pushable edge (the bank of `mle_edge_bank`,
    with their posterior probabilities, made of one `mle_fit` per edge in turn: the
@@ -494,6 +495,7 @@ def estimate_recording(
     num_samples: int | None = None,
     starts: int = 12,
     refit_noise: bool = True,
+    forward: str = "grid",
 ) -> PushEstimate:
     """The maximum-likelihood pose and motion of one recorded push (module docs).
 
@@ -516,6 +518,10 @@ def estimate_recording(
       of different lengths share one compiled fit; default the window's own length.
     - `starts`: the restart grid of u₀ (`MLEEstimator.starts`).
     - `refit_noise`: re-estimate the force noise from the residuals and fit again.
+    - `forward`: the forward model of Coulomb contact (`MLEEstimator.forward`): `"grid"`
+      (default: `pushjax.simulate_grid`, whose program compiles about 5 times faster,
+      with forces within ~1 % of the readings' noise of `pushjax.simulate`'s) or
+      `"events"`. Frictionless and rolling contact always use their one solve.
 
     Raises `pushjax.RecordingError` (one line) when the finger never pushes or never
     touches the object, and `pushjax.InputError` on bad options.
@@ -532,6 +538,7 @@ def estimate_recording(
         force_threshold=force_threshold,
         num_samples=num_samples,
         starts=starts,
+        forward=forward,
     )
     return fit_recording(problem, refit_noise=refit_noise)
 
@@ -565,12 +572,13 @@ def prepare_recording(
     force_threshold: float | None = None,
     num_samples: int | None = None,
     starts: int = 12,
+    forward: str = "grid",
 ) -> RecordingProblem:
     """Steps 1–3 of the module docs: the push, the window, the guesses and the data.
 
     **Arguments:** `system`, `recording`, `edge`, `fit`, `loss`, `contact`,
-    `start_fraction`, `end_fraction`, `force_threshold`, `num_samples` and `starts`, as
-    for `estimate_recording`. **Returns** a `RecordingProblem`. Raises
+    `start_fraction`, `end_fraction`, `force_threshold`, `num_samples`, `starts` and
+    `forward`, as for `estimate_recording`. **Returns** a `RecordingProblem`. Raises
     `pushjax.RecordingError` (one line) when the finger never pushes or never touches
     the object.
     """
@@ -657,21 +665,25 @@ def prepare_recording(
     )
     model_push = push_after(push, float(t[i_s]))
     model_push = pad_push(model_push, max(8, int(model_push.durations.shape[0])))
-    est = MLEEstimator(
-        system
-        if edge in (None, "auto")
-        else eqx.tree_at(lambda s: s.edge, system, jnp.asarray(edge)),
-        model_push,
+    settings = dict(
         measurement="force",
         contact=contact,
         fit=names,
         force_sensor=sensor0,
         force_noise=noise0,
-        sample_rate=1.0 / h,
+        # Rounded to 1e-9 Hz: the rate is static in the compiled fit, and grids of one
+        # rate (`grid_rate`) give 1/h that differ in the last bits from file to file.
+        sample_rate=float(np.round(1.0 / h, 9)),
         loss=loss,
         starts=starts,
         offset_prior=prior,
     )
+    fit_system = (
+        system if edge in (None, "auto") else eqx.tree_at(lambda s: s.edge, system, jnp.asarray(edge))
+    )
+    est = MLEEstimator(fit_system, model_push, **settings)
+    if est.contact == "coulomb" and forward == "grid":
+        est = MLEEstimator(fit_system, model_push, forward="grid", **settings)
     # The push's samples, from the finger's path itself (the smoothed push's speed
     # need not fall to zero in the rests of a cropped recording).
     span = motion_span(t, recording.finger)
