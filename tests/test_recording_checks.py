@@ -16,6 +16,7 @@ from pushjax._experiments._recording_checks import (
     ambiguous_minima,
     contact_left,
     long_run_variance_ratio,
+    on_edge_end,
     unidentified_parameters,
 )
 
@@ -148,3 +149,13 @@ def test_ambiguous_minima():
     # Rows of s₀ shifts: the best over the rows counts.
     rows = np.stack([far, cost])
     assert len(ambiguous_minima(rows, u, best_u, best_cost, cell)) == 1
+
+
+def test_u0_a_few_micrometres_from_the_end_is_on_the_bound():
+    """The projected steps stop short of the edge's end: u₀ = −4.499996 on [−4.5, 4.5]
+    (a shared recording's fit, reported `ok` before) is on the bound; 0.1 mm inside
+    (1.1e-3 of the length) is not."""
+    assert on_edge_end(-4.499996, -4.5, 4.5) and on_edge_end(4.5, -4.5, 4.5)
+    assert not on_edge_end(-4.5 + 0.0099, -4.5, 4.5)
+    assert on_edge_end(-4.5 + 0.0089, -4.5, 4.5)
+    assert not on_edge_end(0.0, -4.5, 4.5)

@@ -91,6 +91,7 @@ from ._recording_checks import (
     ambiguous_minima,
     contact_left,
     long_run_variance_ratio,
+    on_edge_end,
     unidentified_parameters,
 )
 
@@ -843,7 +844,9 @@ def _checked(estimate: PushEstimate, est, data, best, problem) -> PushEstimate:
     problems = unidentified_parameters(
         params, length, float(system.finger_radius), force_scale
     )
-    if flags & MLEStatus.AT_BOUND:
+    if flags & MLEStatus.AT_BOUND or on_edge_end(
+        params["u0"][0], float(system.u_lo), float(system.u_hi)
+    ):
         problems.insert(0, "u0 sits on an end of the edge")
     if flags & MLEStatus.ILL_CONDITIONED:
         problems.insert(0, "the information matrix is singular")

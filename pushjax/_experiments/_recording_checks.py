@@ -10,7 +10,8 @@ threshold:
   exceeds the range the quantity can take (`PARAMETER_RANGES`: u₀ the edge's length,
   s₀ the half of the fingertip that can touch, a friction coefficient or a gain its
   own value, the pressure share 1, the bias the force that the push exerts, the
-  rotation π), it sits on a bound of its box (u₀ at an end of the edge, μ at 0, the
+  rotation π), it sits on a bound of its box (u₀ at an end of the edge, to
+  `END_TOLERANCE` of its length; μ at 0, the
   pressure share at 0 or 1), or the fit's information matrix is singular
   (`MLEStatus.ILL_CONDITIONED`). The u₀ of a push through the centre of mass, or μ_c
   while the contact never slides, end here.
@@ -58,6 +59,7 @@ __all__ = [
     "ambiguous_minima",
     "contact_left",
     "long_run_variance_ratio",
+    "on_edge_end",
     "unidentified_parameters",
 ]
 
@@ -73,6 +75,10 @@ SHORT_FRACTION = 0.5
 SEPARATION_FRACTION = 0.02
 #: A second grid minimum within this χ² of the estimate's cost is `ambiguous`.
 AMBIGUITY_CHI2 = 9.0
+#: u₀ within this share of the edge's length of one of its ends sits on its bound (the
+#: projected steps stop a few µm short of the end, where `MLEStatus.AT_BOUND` does not
+#: fire).
+END_TOLERANCE = 1e-3
 
 #: What "larger than the quantity's own range" means for each reported parameter
 #: (module docs): a function of `(value, edge_length, finger_radius, force_scale)`.
@@ -145,6 +151,12 @@ def unidentified_parameters(params, edge_length, finger_radius, force_scale) -> 
         if (lo is not None and value <= lo + 1e-9) or (hi is not None and value >= hi - 1e-9):
             out.append(f"{name} = {value:.3g} sits on its bound")
     return out
+
+
+def on_edge_end(u0, u_lo, u_hi) -> bool:
+    """Whether u₀ sits on an end of the edge `[u_lo, u_hi]`: within `END_TOLERANCE` of
+    its length."""
+    return bool(min(u0 - u_lo, u_hi - u0) <= END_TOLERANCE * (u_hi - u_lo))
 
 
 def contact_left(u, u_lo, u_hi, normal_force) -> str | None:
