@@ -82,7 +82,7 @@ from .._model._push import Push, finger_motion
 from .._model._system import PushSystem
 from .._sensing._finger_path import pad_push, push_from_positions
 from .._sensing._force_sensor import ForceSensor, sensor_force
-from .._sensing._mitpush import MITPush, align_mitpush
+from .._sensing._mitpush import MITPush, align_mitpush, stream_period
 from .._sensing._push_fit import fit_push
 from .._sensing._recording import Recording, RecordingError
 from ._recording_checks import (
@@ -348,17 +348,17 @@ def crop_recording(recording: PushRecording, margin: float = CROP_MARGIN) -> Pus
 
 def grid_rate(tip_times) -> float:
     """The rate (Hz) of the grid an MIT Push file is resampled on: its tip stream's
-    rate (1 / the mean step, steps over 1.5 times the median left out, as
-    `pushjax.align_mitpush` takes it) rounded to a multiple of `RATE_QUANTUM`.
+    rate (1 / `stream_period`, as `pushjax.align_mitpush` takes it) rounded to a
+    multiple of `RATE_QUANTUM`.
 
     The dataset's tip streams run at slightly different rates (237.6, 240.2, 242.9 Hz
     ...); the fit's sample rate is part of its compiled program, so without the
     rounding every file compiled its own fit. Resampling at a rate within 1 % of the
     stream's changes the readings by interpolation only."""
-    steps = np.diff(np.asarray(tip_times, float))
-    if steps.size == 0 or not np.all(np.isfinite(steps)):
+    tip_times = np.asarray(tip_times, float)
+    if tip_times.size < 2 or not np.all(np.isfinite(tip_times)):
         return RATE_QUANTUM
-    period = float(np.mean(steps[steps <= 1.5 * np.median(steps)]))
+    period = stream_period(tip_times)
     return max(RATE_QUANTUM, RATE_QUANTUM * round(1.0 / (period * RATE_QUANTUM)))
 
 

@@ -51,6 +51,7 @@ __all__ = [
     "check_mitpush",
     "parse_mitpush_name",
     "read_mitpush",
+    "stream_period",
     "write_mitpush",
 ]
 
@@ -754,6 +755,14 @@ def _real(value) -> bool:
     return isinstance(value, numbers.Real) and not isinstance(value, bool)
 
 
+def stream_period(times) -> float:
+    """A stream's sample period (s): the mean step between its stamps `times`, leaving
+    out steps over 1.5 times the median (gaps). Unlike the median, the mean is not
+    moved by timing jitter. `align_mitpush`'s default grid runs at 1 / this."""
+    steps = np.diff(np.asarray(times, float))
+    return float(np.mean(steps[steps <= 1.5 * np.median(steps)]))
+
+
 def align_mitpush(
     push: MITPush,
     *,
@@ -798,9 +807,7 @@ def align_mitpush(
     t_tip = push.tip[:, 0]
     t0 = float(t_tip[0])
     tip_time = t_tip - t0
-    # The mean step outside gaps: unlike the median, not moved by timing jitter.
-    steps = np.diff(tip_time)
-    period = float(np.mean(steps[steps <= 1.5 * np.median(steps)]))
+    period = stream_period(tip_time)
     if rate is None:
         rate = 1.0 / period
     if not (_real(rate) and math.isfinite(rate) and rate > 0):
