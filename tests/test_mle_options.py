@@ -11,7 +11,8 @@ import numpy as np
 import pytest
 
 import pushjax
-from pushjax._estimators._mle._fit import _covariance
+from pushjax._estimators._mle._fit import _covariance, _starts, _status
+from pushjax._estimators._mle._model import _project
 
 SQUARE = [[-4.5, -4.5], [4.5, -4.5], [4.5, 4.5], [-4.5, 4.5]]
 
@@ -52,11 +53,40 @@ def test_contact_defaults_to_coulomb_for_finite_friction():
             dict(measurement="force", fit=("force_offset",), offset_prior=[1, 2, 3]),
             "mle.offset_prior",
         ),
+        (_system(0.2), dict(s0_bounds=(0.3, 0.3)), "mle.s0_bounds: must be"),
+        (_system(0.2), dict(s0_bounds=(0.0, math.inf)), "mle.s0_bounds: must be"),
+        (_system(0.2), dict(s0_bounds=[1.0]), "mle.s0_bounds: must be"),
     ],
 )
 def test_bad_options_are_named(system, options, expected):
     with pytest.raises(pushjax.InputError, match=expected):
         pushjax.MLEEstimator(system, PUSH, **options)
+
+
+def test_s0_bounds_box_every_step_and_flag_a_fit_on_their_ends():
+    """`s0_bounds`: the projection clips ŝ₀ into the box (and nothing else changes),
+    the restart grid starts inside it, and `MLEStatus.AT_BOUND` is set exactly on its
+    ends, with the edge's own bound on u₀ unchanged."""
+    system = _system(0.2)
+    est = pushjax.MLEEstimator(system, PUSH, s0_bounds=(-0.2, 0.1))
+    free = pushjax.MLEEstimator(system, PUSH)
+    u_mid = 0.5 * float(system.u_lo + system.u_hi)
+    for s0, expected in [(-1.0, -0.2), (-0.2, -0.2), (0.05, 0.05), (0.7, 0.1)]:
+        theta = jnp.array([s0, u_mid])
+        np.testing.assert_array_equal(_project(est, theta), [expected, u_mid])
+        np.testing.assert_array_equal(_project(free, theta), [s0, u_mid])
+    flags = {
+        s0: int(_status(est, jnp.array([s0, u_mid]), jnp.asarray(True), jnp.asarray(False)))
+        for s0 in (-0.2, -0.1999, 0.0999, 0.1)
+    }
+    at = int(pushjax.MLEStatus.AT_BOUND)
+    assert flags == {-0.2: at, -0.1999: 0, 0.0999: 0, 0.1: at}
+    on_edge = _status(est, jnp.array([0.0, float(system.u_hi)]), jnp.asarray(True), False)
+    assert int(on_edge) == at
+    # The restart grid: s₀ from the first reading (1.0 cm, outside) clipped to 0.1.
+    data = pushjax.MLEData(jnp.linspace(0, 0.1, 11), jnp.full(11, 1.0), jnp.ones(11, bool))
+    starts = _starts(est, data, jnp.array([0.0, 0.0]))
+    np.testing.assert_array_equal(starts[:-1, 0], 0.1)
 
 
 def test_refit_online_updates_refuse_coulomb_contact():

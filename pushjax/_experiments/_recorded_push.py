@@ -27,7 +27,10 @@ object (`PushRecording`; pushjax's CSV or an MIT Push file, converted by the CLI
    The contact angle on the finger starts at the circular median of the direction of
    $-\hat f$ over the window's first 20 readings above `force_threshold`
    (`pushjax.contact_angle`: the force on the finger points from the contact to its
-   centre, up to the friction angle).
+   centre, up to the friction angle), and $s_0$ is searched within the friction
+   angle of the scenario's μ_c and `S0_MARGIN` (30°) of it (`s0_bounds`): a
+   contact outside the cone would contradict the force, and without the bound a fit
+   can end on the far side of the finger.
 4. **The fit.** `pushjax.MLEEstimator` on the raw force readings
    (`measurement="force"`), Coulomb contact when the scenario's μ_c is finite and
    nonzero (sliding and sticking with their switches; on the fixed grid of
@@ -139,6 +142,17 @@ _REPORT_NAMES = {
 MIN_WINDOW = 20
 #: The noise guess (dyn) when the recording has no still samples before the push.
 DEFAULT_FORCE_NOISE = 5000.0
+#: The interval s₀ is searched in (`MLEEstimator(s0_bounds=...)`): the contact angle of
+#: the first readings' force ± (the friction angle atan μ_c of the scenario + this
+#: margin, rad). The margin covers the direction's error in the first readings (bias,
+#: noise) and the contact's roll while they are taken; a fit on an end of the interval
+#: is `not_identified`. Without it a fit can flip to the far side of the finger.
+S0_MARGIN = math.pi / 6
+#: The `not_identified` sentence of a fit with s₀ on an end of its interval.
+S0_AT_BOUND = (
+    "s0 sits on an end of its interval (the force's direction in the first readings, "
+    "± the friction angle and a margin)"
+)
 #: Rest kept before and after the finger's motion when a recording is cropped (s):
 #: enough still readings for the bias (60 at 250 Hz), and no more, so that a long
 #: rest changes nothing (`crop_mitpush`).
@@ -647,6 +661,12 @@ def prepare_recording(
     first = strong[:20]
     phi0 = _circular_median(np.arctan2(-f_world[first, 1], -f_world[first, 0]))
     s0_guess = float(system.finger_radius) * phi0
+    # The force lies in the friction cone about the contact normal: s₀ is searched
+    # within the friction angle (and `S0_MARGIN`) of the first readings' direction.
+    half_width = float(system.finger_radius) * (
+        float(np.arctan(float(system.contact_mu))) + S0_MARGIN
+    )
+    s0_bounds = (s0_guess - half_width, s0_guess + half_width)
     # The data on the window, padded (masked) to `num_samples`.
     K = window.size
     size = K if num_samples is None else int(num_samples)
@@ -678,6 +698,7 @@ def prepare_recording(
         loss=loss,
         starts=starts,
         offset_prior=prior,
+        s0_bounds=s0_bounds,
     )
     fit_system = (
         system if edge in (None, "auto") else eqx.tree_at(lambda s: s.edge, system, jnp.asarray(edge))
@@ -844,10 +865,14 @@ def _checked(estimate: PushEstimate, est, data, best, problem) -> PushEstimate:
     problems = unidentified_parameters(
         params, length, float(system.finger_radius), force_scale
     )
-    if flags & MLEStatus.AT_BOUND or on_edge_end(
-        params["u0"][0], float(system.u_lo), float(system.u_hi)
-    ):
+    u0_at_end = on_edge_end(params["u0"][0], float(system.u_lo), float(system.u_hi))
+    s0_at_end = est.s0_bounds is not None and on_edge_end(
+        params["s0"][0], float(est.s0_bounds[0]), float(est.s0_bounds[1])
+    )
+    if u0_at_end or (flags & MLEStatus.AT_BOUND and not s0_at_end):
         problems.insert(0, "u0 sits on an end of the edge")
+    if s0_at_end:
+        problems.insert(0, S0_AT_BOUND)
     if flags & MLEStatus.ILL_CONDITIONED:
         problems.insert(0, "the information matrix is singular")
     if problems:
@@ -893,7 +918,8 @@ def _checked(estimate: PushEstimate, est, data, best, problem) -> PushEstimate:
             + ", ".join(f"u0 = {u:.3g} cm (cost {d:+.3g})" for u, d in alternatives)
         )
     for flag, text in (
-        (MLEStatus.AT_BOUND, "at bound: u0 on an end of the edge (the projection is active)"),
+        (MLEStatus.AT_BOUND, "at bound: u0 on an end of the edge, or s0 on an end of its "
+         "interval (the projection is active)"),
         (MLEStatus.ILL_CONDITIONED, "ill conditioned: JᵀJ is singular"),
         (MLEStatus.FAILED, "failed: no finite fit"),
     ):

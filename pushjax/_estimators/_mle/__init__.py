@@ -103,7 +103,7 @@ update it is the model run from the initial estimate. The updates are one
 `lax.scan` of fixed shape: jit and vmap it over trials.
 
 **Status.** `MLEStatus` flags: `AT_BOUND` (the estimate of $u_0$ sits on an end of
-the edge: the interval there is one-sided), `ILL_CONDITIONED` ($J^\top J$ singular:
+the edge, or that of $s_0$ on an end of `s0_bounds`: the interval there is one-sided), `ILL_CONDITIONED` ($J^\top J$ singular:
 some unknown is not seen, its standard error is inf), `FAILED` (no finite fit). A
 failed update keeps the previous solution; the outputs stay finite.
 

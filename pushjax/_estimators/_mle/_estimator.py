@@ -97,6 +97,14 @@ class MLEEstimator(AbstractEstimator):
       to `mean`). It enters the likelihood as one Gaussian residual
       $(s_0 - m)/\sigma_m$. Taking $s_0$ as the first angle reading would discard
       information: the fit's $s_0$ is far more precise than one reading ($r\sigma$).
+    - `s0_bounds`: None (default: $s_0$ unbounded) or `(lo, hi)`, cm: the interval
+      $s_0$ is searched in (every step is projected into it, and the restart grid's
+      $s_0$ too). With force readings alone the contact is seen only through the
+      force's direction, which lies inside the friction cone about the contact
+      normal: $s_0$ within $r(\arctan\mu_c + \text{margin})$ of the angle of the
+      first readings' force. Unbounded, a fit can end on the far side of the finger,
+      where another pose and force scale explain the readings about as well. A fit
+      on an end of `s0_bounds` is flagged `MLEStatus.AT_BOUND`.
     - `loss`: `"gaussian"` (default), `"huber"` or `"cauchy"` (package docs, "Robust
       losses"); `loss_scale`: its k, in units of σ (default 1.345 for Huber, 2.3849
       for Cauchy).
@@ -129,6 +137,7 @@ class MLEEstimator(AbstractEstimator):
     max_steps: int = eqx.field(static=True)
     offset_prior: Array | None
     s0_prior: Array | None
+    s0_bounds: Array | None
     edges: tuple | None = eqx.field(static=True)
     loss: str = eqx.field(static=True)
     loss_scale: float | None = eqx.field(static=True)
@@ -164,6 +173,7 @@ class MLEEstimator(AbstractEstimator):
         loss_scale: float | None = None,
         offset_prior=None,
         s0_prior=None,
+        s0_bounds=None,
         online: str = "refit",
         forward: str = "events",
     ):
@@ -240,6 +250,18 @@ class MLEEstimator(AbstractEstimator):
                     f"mle.s0_prior: must be (mean, std) in cm, finite, std > 0; got {s0_prior!r}"
                 )
             self.s0_prior = jnp.asarray(s0p)
+        if s0_bounds is None:
+            self.s0_bounds = None
+        else:
+            try:
+                box = np.asarray(s0_bounds, dtype=float)
+            except (TypeError, ValueError):
+                box = np.full((1,), np.nan)
+            if box.shape != (2,) or not np.isfinite(box).all() or not box[0] < box[1]:
+                raise InputError(
+                    f"mle.s0_bounds: must be (lo, hi) in cm, finite, lo < hi; got {s0_bounds!r}"
+                )
+            self.s0_bounds = jnp.asarray(box)
         if online not in ONLINE:
             raise InputError(f"mle.online: must be one of {ONLINE}, got {online!r}")
         self.online = online

@@ -90,6 +90,8 @@ def _starts(est: MLEEstimator, data: MLEData, theta: Array) -> Array:
 
     def start(shift, u):
         s0 = s_first + shift
+        if est.s0_bounds is not None:
+            s0 = jnp.clip(s0, est.s0_bounds[0], est.s0_bounds[1])
         t = theta.at[0].set(s0).at[1].set(u)
         if est.initial == "full":
             t = t.at[: est.order].set(_rest_state(est, s0, u))
@@ -191,6 +193,8 @@ def _status(est: MLEEstimator, theta: Array, ok, singular) -> Array:
     sys = est.system
     u0 = theta[1]
     at_bound = (u0 <= sys.u_lo) | (u0 >= sys.u_hi)
+    if est.s0_bounds is not None:
+        at_bound = at_bound | (theta[0] <= est.s0_bounds[0]) | (theta[0] >= est.s0_bounds[1])
     flags = jnp.where(at_bound, int(MLEStatus.AT_BOUND), 0)
     flags = flags | jnp.where(singular, int(MLEStatus.ILL_CONDITIONED), 0)
     return jnp.where(ok, flags, int(MLEStatus.FAILED)).astype(jnp.int32)

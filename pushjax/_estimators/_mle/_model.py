@@ -195,6 +195,8 @@ def _project(est: MLEEstimator, theta: Array) -> Array:
     """Keep θ in the box of possible values (package docs)."""
     sys = est.system
     theta = theta.at[1].set(jnp.clip(theta[1], sys.u_lo, sys.u_hi))
+    if est.s0_bounds is not None:
+        theta = theta.at[0].set(jnp.clip(theta[0], est.s0_bounds[0], est.s0_bounds[1]))
     if est.initial == "full":
         theta = theta.at[2].set(jnp.clip(theta[2], -est.omega_bound, est.omega_bound))
         if est.order == 4:

@@ -66,7 +66,7 @@ class MLEStatus(enum.IntFlag):
     """
 
     OK = 0
-    AT_BOUND = 1  # û₀ on an end of the edge: the projection is active there
+    AT_BOUND = 1  # û₀ on an end of the edge, or ŝ₀ on an end of `s0_bounds`
     ILL_CONDITIONED = 2  # JᵀJ singular: some unknown is not seen (its std is inf)
     FAILED = 4  # no finite fit: every solve failed, or the data are not finite
 
