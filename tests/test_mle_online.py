@@ -2,7 +2,7 @@
 
 - Linearised updates, against the truth: over seeds, two-sided coverage of the last
   update's intervals of s₀, u₀ and of the final state (`check_coverage`); in Coulomb
-  contact, on exact readings, the simulator's truth.
+  contact (the fixed-grid model), on exact readings, the event-driven simulator's truth.
 - Both modes: causal (readings after a sample leave the estimates before it alone); a
   NaN reading or a starved solve gives a status, never a NaN.
 - Consistency with the all-samples fit (`pushjax.mle_fit`), which is *not* independent:
@@ -45,17 +45,33 @@ def rolling():
 
 
 def test_linearised_online_updates_coulomb_contact():
-    """Coulomb contact (μ_c = 0.3: the model is `pushjax.simulate`, with its stick–slip
-    events; the true push sticks throughout) updated on-line by linearisation, on exact
-    readings: no failure, finite intervals, and the last estimate at the simulator's
-    truth (the fit's own error, ~1e-8 cm here, is far below the solver tolerances'
-    1e-6)."""
+    """Coulomb contact (μ_c = 0.3; the true push sticks throughout) updated on-line by
+    linearisation, on exact readings from `pushjax.simulate` (the event-driven
+    simulator, tolerances 1e-11), fitted with the fixed-grid model (`forward="grid"`,
+    `pushjax.simulate_grid`): no failure, finite intervals, and the last estimate at
+    the simulator's truth.
+
+    The grid model's own error bounds the agreement: its readings differ from the
+    simulator's at the true start by `model_error` (measured 4e-12 cm: while the
+    contact sticks one classical Runge–Kutta step per sample is nearly exact; asserted
+    below 1e-9), and a fit to exact readings moves by about that much (measured: 4e-11
+    in the final state, 2e-12 cm in θ), so 1e-8 leaves a margin of a hundred or more;
+    a wrong update (a sign, a stale linearisation) misses by 1e-3 or more. The events
+    model's fits of Coulomb contact are checked in `test_mle_options.py` (support
+    pressure); the on-line updates are the same code for either model."""
     system = pushjax.PushSystem(
         pushjax.PAPER_HEPTAGON, finger_radius=1.0, support_mu=0.3, contact_mu=0.3
     )
     x0, traj, data = _readings(system, 0.6, DURATION, 0.0, None)
-    est = pushjax.MLEEstimator(system, PUSH, update_interval=0.05, online="linearised")
+    est = pushjax.MLEEstimator(
+        system, PUSH, update_interval=0.05, online="linearised", forward="grid"
+    )
     assert est.contact == "coulomb"
+    grid = pushjax.simulate_grid(
+        system, PUSH, x0, DURATION, num_samples=data.times.shape[0], substeps=est.grid_substeps
+    )
+    model_error = float(jnp.max(jnp.abs(grid.s - traj.s)))
+    assert model_error < 1e-9, model_error
     guess = x0.at[1].set(1.5)
     run = _estimate(est, data, guess)
     assert int(run.status) == 0
@@ -63,8 +79,8 @@ def test_linearised_online_updates_coulomb_contact():
     # The last update's intervals (before the first update the std is inf: no data).
     assert np.all(np.isfinite(np.asarray(run.std[-1]))) and np.all(np.asarray(run.std[-1]) > 0)
     truth = np.array([traj.s[-1], traj.u[-1], traj.omega[-1], traj.v_T[-1]])
-    np.testing.assert_allclose(np.asarray(run.states[-1]), truth, atol=1e-6)
-    np.testing.assert_allclose(np.asarray(run.details.theta), np.asarray(x0[:2]), atol=1e-6)
+    np.testing.assert_allclose(np.asarray(run.states[-1]), truth, atol=1e-8)
+    np.testing.assert_allclose(np.asarray(run.details.theta), np.asarray(x0[:2]), atol=1e-8)
 
 
 def test_online_edge_bank_reports_the_true_edge_and_its_estimates():
