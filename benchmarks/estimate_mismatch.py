@@ -13,7 +13,9 @@ Huber loss; the scenario guesses μ = 0.3), and scored against `truth.json`.
 
 Reported (issue 26, section 7): the pose error at the start of the window (the first
 sample with a motion-capture pose), the median and 90th percentile of the final
-position and yaw errors, the same for "the object does not move", the u₀ error, how
+position and yaw errors, the same for "the object does not move" and for pushjax's
+model run open loop from the true start (`open_loop_from_truth`: what a perfect fit
+of the start would reach with the scenario's friction), the u₀ error, how
 often the status was `ok` when an error exceeded 3 standard errors or 2 cm, and the
 time per recording with and without compiling.
 
@@ -50,7 +52,14 @@ jax.config.update("jax_enable_x64", True)
 import numpy as np  # noqa: E402
 
 import pushjax  # noqa: E402
+import equinox as eqx  # noqa: E402
+import jax.numpy as jnp  # noqa: E402
+
+from pushjax._estimators._mle._model import _model, _residual  # noqa: E402
+from pushjax._estimators._mle._parameters import _rest_state, initial_theta  # noqa: E402
 from pushjax._experiments._recorded_push import (  # noqa: E402
+    _REPORT_NAMES,
+    true_contact,
     mitpush_recording,
     prepare_recording,
     fit_recording,
@@ -81,7 +90,77 @@ def _wrap_deg(a):
     return np.degrees(np.abs((np.asarray(a) + np.pi) % (2 * np.pi) - np.pi))
 
 
-def estimate_file(path: Path, side: int):
+def true_start_pose(file_truth: dict, unix_time: float) -> np.ndarray:
+    """The true pose (cm, cm, rad) at a tip-clock Unix time, from `truth.json`'s
+    noise-free `pose_100hz` (m, tip clock, yaw unwrapped; the object frame's origin is
+    rect1's centroid), linearly interpolated."""
+    track = file_truth["pose_100hz"]
+    t = np.asarray(track["t"], float)
+    return np.array([
+        100.0 * np.interp(unix_time, t, track["x"]),
+        100.0 * np.interp(unix_time, t, track["y"]),
+        np.interp(unix_time, t, track["yaw_unwrapped"]),
+    ])  # fmt: skip
+
+
+def open_loop_from_truth(problem, e, pose0, last: int, pose1):
+    """The model alone: pushjax's forward model (the fit's, on the known side, with
+    the scenario's friction guesses) run open loop along the recorded finger path from
+    the true pose `pose0` at the window's start, and its final pose error (cm, degrees)
+    against the pose `pose1` at sample `last`.
+
+    The contact follows from the pose (`true_contact`: u₀ along the side; s₀ = r(θ +
+    ∠n_b), `pushjax.world_pose` inverted, on the branch of the fitted s₀), and the
+    model starts from it at rest relative to the finger, as the fit's does. What a fit
+    of the start alone could reach: the rest is the model's own error.
+    """
+    est = problem.estimator
+    system = est.system
+    times = np.asarray(problem.data.times)
+    p_F = np.asarray(pushjax.finger_motion(est.push, times[0])[0])
+    _, u0, _ = true_contact(system, p_F, pose0)
+    n_b = np.asarray(system.edge_normal)
+    phi = float(pose0[2]) + math.atan2(n_b[1], n_b[0])
+    r = float(system.finger_radius)
+    phi += 2 * math.pi * round((float(e.params["s0"][0]) / r - phi) / (2 * math.pi))
+    x0 = _rest_state(est, jnp.asarray(r * phi), jnp.asarray(u0))
+    states, fitted, ok = _open_loop(est, initial_theta(est, x0), problem.data.times)
+    if not bool(ok):
+        return math.nan, math.nan, math.nan
+    p_last = pushjax.finger_motion(est.push, times[last])[0]
+    pose = np.asarray(pushjax.world_pose(fitted, states[last], p_last))
+    # The fit's cost at the true start (its own μ and bias) less its cost at the fit,
+    # both at the final noise: < 0 means the search missed a better start.
+    est = eqx.tree_at(lambda x: x.force_noise, est, jnp.asarray(e.force_noise))
+    names = est.parameter_names()
+    fitted_theta = np.array([e.params[_REPORT_NAMES.get(n, n)][0] for n in names])
+    start_theta = fitted_theta.copy()
+    start_theta[:2] = np.asarray(x0)[:2]
+    extra = float(_cost(est, jnp.asarray(start_theta), problem.data)) - float(
+        _cost(est, jnp.asarray(fitted_theta), problem.data)
+    )
+    return (
+        float(np.hypot(*(pose[:2] - pose1[:2]))),
+        float(_wrap_deg(pose[2] - pose1[2])),
+        extra,
+    )
+
+
+@eqx.filter_jit
+def _cost(est, theta, data):
+    """The fit's cost Σ r² at θ (`_residual`, every sample)."""
+    r, _ = _residual(est, theta, data, jnp.ones(data.times.shape, bool), data.times[-1])
+    return jnp.sum(r**2)
+
+
+@eqx.filter_jit
+def _open_loop(est, theta, times):
+    """The fit's forward model at θ (`_model`): states, the system at θ, success."""
+    states, _, fitted, _, ok = _model(est, theta, times, times[-1])
+    return states, fitted, ok
+
+
+def estimate_file(path: Path, side: int, file_truth: dict):
     """One file: the estimate, its score, the initial-pose errors, the time."""
     system = _system()
     t = time.perf_counter()
@@ -102,6 +181,8 @@ def estimate_file(path: Path, side: int):
     d = e.pose[last] - final_truth
     # Final position error over its standard error (the larger of x, y).
     z_final = float(np.max(np.abs(d[:2]) / np.maximum(e.pose_std[last, :2], 1e-300)))
+    pose0 = true_start_pose(file_truth, rec.t0 + float(np.asarray(rec.t)[i_s]))
+    open_cm, open_deg, start_cost = open_loop_from_truth(problem, e, pose0, last, final_truth)
     u0, u0_se = e.params["u0"]
     z_u0 = None if score["u0_error_cm"] is None else score["u0_error_cm"] / u0_se
     return {
@@ -118,6 +199,9 @@ def estimate_file(path: Path, side: int):
         "final_position_error_cm": score["final_position_error_cm"],
         "final_yaw_error_deg": score["final_yaw_error_deg"],
         "final_position_error_still_cm": score["baseline"]["final_position_error_cm"],
+        "final_position_error_open_loop_cm": open_cm,
+        "final_yaw_error_open_loop_deg": open_deg,
+        "cost_at_true_start_minus_fit": start_cost,
         "final_yaw_error_still_deg": score["baseline"]["final_yaw_error_deg"],
         "final_z": z_final,
         "u0_z": z_u0,
@@ -128,7 +212,10 @@ def estimate_file(path: Path, side: int):
 
 
 def _pct(x, q):
-    return float(np.percentile(np.asarray(x, float), q))
+    """The q-th percentile of the finite values of x (NaN if none)."""
+    x = np.asarray(x, float)
+    x = x[np.isfinite(x)]
+    return float(np.percentile(x, q)) if x.size else math.nan
 
 
 def main(argv=None) -> int:
@@ -153,7 +240,7 @@ def main(argv=None) -> int:
     )
     rows = []
     for k, name in enumerate(names):
-        row = estimate_file(data / name, int(truth[name]["side"]))
+        row = estimate_file(data / name, int(truth[name]["side"]), truth[name])
         rows.append(row)
         print(
             f"[{k + 1}/{len(names)}] {name}: {','.join(row['status'])}; initial "
@@ -185,6 +272,12 @@ def main(argv=None) -> int:
         "still_position_p90_cm": _pct(col["final_position_error_still_cm"], 90),
         "still_yaw_median_deg": _pct(col["final_yaw_error_still_deg"], 50),
         "still_yaw_p90_deg": _pct(col["final_yaw_error_still_deg"], 90),
+        "open_loop_files": int(np.sum(np.isfinite(col["final_position_error_open_loop_cm"]))),
+        "open_loop_position_median_cm": _pct(col["final_position_error_open_loop_cm"], 50),
+        "open_loop_position_p90_cm": _pct(col["final_position_error_open_loop_cm"], 90),
+        "open_loop_yaw_median_deg": _pct(col["final_yaw_error_open_loop_deg"], 50),
+        "open_loop_yaw_p90_deg": _pct(col["final_yaw_error_open_loop_deg"], 90),
+        "search_missed_better_start": int(np.sum(col["cost_at_true_start_minus_fit"] < 0)),
         "u0_error_median_cm": _pct(col["u0_error_cm"], 50),
         "u0_error_still_median_cm": _pct(col["u0_error_still_cm"], 50),
         "gross_errors": int(gross.sum()),
@@ -207,6 +300,12 @@ def main(argv=None) -> int:
         f"object does not move       median {sm['still_position_median_cm']:.3g} cm "
         f"{sm['still_yaw_median_deg']:.3g} deg; 90th percentile "
         f"{sm['still_position_p90_cm']:.3g} cm {sm['still_yaw_p90_deg']:.3g} deg",
+        f"model open loop from truth median {sm['open_loop_position_median_cm']:.3g} cm "
+        f"{sm['open_loop_yaw_median_deg']:.3g} deg; 90th percentile "
+        f"{sm['open_loop_position_p90_cm']:.3g} cm {sm['open_loop_yaw_p90_deg']:.3g} deg "
+        f"({sm['open_loop_files']} files)",
+        f"true start cheaper         in {sm['search_missed_better_start']} of {n} files the "
+        "cost at the true start (fitted mu, bias) is below the fit's",
         f"u0 error                   median {sm['u0_error_median_cm']:.3g} cm (middle of "
         f"the edge: {sm['u0_error_still_median_cm']:.3g} cm)",
         f"final error > 2 cm         {sm['gross_errors']}, of them reported ok: "
@@ -255,6 +354,8 @@ def main(argv=None) -> int:
     print(f"wrote {out}/bench_estimate_mismatch.json and .txt")
     keys = ["file", "status", "initial_position_error_cm", "initial_yaw_error_deg",
             "final_position_error_cm", "final_yaw_error_deg", "final_position_error_still_cm",
+            "final_position_error_open_loop_cm", "final_yaw_error_open_loop_deg",
+            "cost_at_true_start_minus_fit",
             "u0_error_cm", "u0_stderr_cm", "residual_tau", "cost_s"]  # fmt: skip
     per_file = [
         [",".join(r[k]) if k == "status" else r[k] for k in keys] for r in rows

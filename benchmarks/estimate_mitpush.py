@@ -10,7 +10,8 @@ scatters by about 5°. Each file is read back, estimated (`estimate_recording`,
 unknowns s₀, u₀, μ, bias; Huber loss), and scored against the simulated truth.
 
 The Cramér–Rao bound is that of the same data under the estimator's noise model
-(white Gaussian force noise, no oscillation), at the true parameters
+(white Gaussian force noise, no oscillation) and forward model (the fixed grid,
+`forward="grid"`, as the recording fit runs), at the true parameters
 (`pushjax.mle_information`); the oscillation is outside the model, so the estimator
 cannot reach it. The baseline is "the object does not move".
 
@@ -106,7 +107,7 @@ def trial(seed: int, tmp: Path):
     problem = prepare_recording(guess, rec, fit=("mu", "bias"), num_samples=200)
     est = pushjax.MLEEstimator(
         system, problem.estimator.push, measurement="force", contact="coulomb",
-        fit=("support_mu", "force_offset"), force_sensor=pushjax.ForceSensor(offset=bias),
+        forward=problem.estimator.forward, fit=("support_mu", "force_offset"), force_sensor=pushjax.ForceSensor(offset=bias),
         force_noise=noise, sample_rate=problem.estimator.sample_rate,
         offset_prior=None if problem.estimator.offset_prior is None else np.asarray(
             problem.estimator.offset_prior),
