@@ -11,7 +11,8 @@
   Gauss–Newton step from its linearisation, on the same residuals, so it must agree to
   a small fraction of a standard error. Their calibration against the truth is the
   coverage here (linearised) and in `test_mle.py` (`mle_fit`).
-- The on-line edge bank reports the true edge and the known edge's estimates.
+- The on-line edge bank reports the true edge, and estimates within their standard
+  errors of the truth.
 """
 
 import equinox as eqx
@@ -84,20 +85,31 @@ def test_linearised_online_updates_coulomb_contact():
 
 
 def test_online_edge_bank_reports_the_true_edge_and_its_estimates():
+    """The on-line bank over edges (2, 0) of a pentagon whose edges differ, on noisy
+    readings (σ = 0.5°) pushed against edge 0: edge 0 at probability > 0.9, and the
+    reported estimates (the last sample's state and θ) those of edge 0 against the
+    simulator's truth: each within 4 of its own standard errors (measured: |z| ≤ 1.2;
+    the bank's edge-2 lane, reported by mistake, would be off by 10 to 1353), and the
+    state's u within 0.05 cm. Against the truth rather than against a known-edge run,
+    which is the same code unbatched (and a second program to compile)."""
     poly = [[0.0, 0.0], [7.0, 0.0], [8.0, 4.0], [3.0, 7.5], [-1.5, 3.5]]
     base = pushjax.PushSystem(poly, edge=0, finger_radius=1.0, support_mu=0.3)
     push = pushjax.Push([0.0, 5.0], [[0.5, 0.0, 10.0]])
     u0 = 0.4 * float(base.u_lo) + 0.6 * float(base.u_hi)
-    _, traj, data = _readings(base, u0, 0.6, 0.5, jax.random.PRNGKey(5), push=push)
+    x0, traj, data = _readings(base, u0, 0.6, 0.5, jax.random.PRNGKey(5), push=push)
     bank = pushjax.MLEEstimator(base, push, edges=(2, 0), update_interval=0.1)
-    known = pushjax.MLEEstimator(base, push, update_interval=0.1)
-    start = jnp.full(4, jnp.nan)
-    run = _estimate(bank, data, start)
-    alone = _estimate(known, data, start)
+    run = _estimate(bank, data, jnp.full(4, jnp.nan))
+    assert int(run.status) == 0
     assert int(run.edge) == 0
     probs = np.asarray(run.details.edge_probabilities)
     assert probs[1] > 0.9 and abs(probs.sum() - 1) < 1e-12
-    np.testing.assert_allclose(run.states[-1], alone.states[-1], atol=1e-9)
+    truth = np.array([traj.s[-1], traj.u[-1], traj.omega[-1], traj.v_T[-1]])
+    z_end = (np.asarray(run.states[-1]) - truth) / np.asarray(run.std[-1])
+    assert np.all(np.abs(z_end) < 4), z_end
+    z_theta = (np.asarray(run.details.theta) - np.asarray(x0[:2])) / np.asarray(
+        run.details.theta_std
+    )
+    assert np.all(np.abs(z_theta) < 4), z_theta
     assert abs(float(run.states[-1, 1] - traj.u[-1])) < 0.05
 
 
