@@ -111,34 +111,40 @@ def pytest_configure(config):
         _prune_cache(_CACHE_DIR, _MAX_CACHE_BYTES)
 
 
-#: Seconds each of the slowest files took (summed test time, a clean-clone `.ci/run` of
-#: 34133c3 on 2 cores): the files are collected in this order, longest first, and
-#: xdist (`--dist=loadfile --no-loadscope-reorder`) hands them out in that order, so
-#: that no worker is left running a long file alone at the end. Files not listed
-#: follow in name order. Approximate: only the order matters.
+#: Seconds each of the slowest files took (summed test time, a cold `pytest -n 2` of
+#: 65dcb28 on 2 cores, junit report; test_mle_online less the two cuts of 114c8ba and
+#: 11359aa, measured per test): the files are collected in this order, longest first,
+#: and xdist (`--dist=loadfile --no-loadscope-reorder`) hands them out in that order,
+#: so that no worker is left running a long file alone at the end. Files not listed
+#: (under 25 s) follow in name order. Approximate: only the order matters.
 FILE_SECONDS = {
-    "test_mle.py": 357,
-    "test_mle_online.py": 347,
-    "test_estimate.py": 328,
-    "test_newton.py": 215,
-    "test_simulate_batch.py": 196,
-    "test_notebooks.py": 159,
-    "test_table1.py": 116,
-    "test_table1_estimators.py": 107,
-    "test_calibration.py": 99,
-    "test_support_pressure.py": 95,
-    "test_gho.py": 83,
-    "test_force_sensor.py": 80,
-    "test_friction_jet.py": 76,
-    "test_calibration_cli.py": 72,
-    "test_ekf.py": 71,
-    "test_compile_cache.py": 67,
-    "test_observability.py": 63,
-    "test_maximal_coordinates.py": 53,
-    "test_distributed.py": 51,
-    "test_sensor_trial.py": 50,
-    "test_polygon_search.py": 49,
-    "test_mle_options.py": 44,
+    "test_mle_online.py": 226,
+    "test_mle.py": 226,
+    "test_estimate.py": 163,
+    "test_newton.py": 150,
+    "test_notebooks.py": 143,
+    "test_simulate_batch.py": 131,
+    "test_table1_estimators.py": 86,
+    "test_table1.py": 79,
+    "test_support_pressure.py": 75,
+    "test_sensor_trial.py": 72,
+    "test_calibration.py": 72,
+    "test_grid_simulation.py": 69,
+    "test_polygon_search.py": 65,
+    "test_gho.py": 63,
+    "test_ekf.py": 62,
+    "test_compile_cache.py": 60,
+    "test_friction_jet.py": 49,
+    "test_observability.py": 47,
+    "test_mle_options.py": 43,
+    "test_distributed.py": 42,
+    "test_maximal_coordinates.py": 37,
+    "test_calibration_cli.py": 34,
+    "test_scenario_cli.py": 30,
+    "test_simulate_regressions.py": 29,
+    "test_mitpush.py": 29,
+    "test_force_sensor.py": 29,
+    "test_mode_switching.py": 27,
 }
 
 
