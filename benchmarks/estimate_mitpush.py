@@ -107,7 +107,8 @@ def trial(seed: int, tmp: Path):
     problem = prepare_recording(guess, rec, fit=("mu", "bias"), num_samples=200)
     est = pushjax.MLEEstimator(
         system, problem.estimator.push, measurement="force", contact="coulomb",
-        forward=problem.estimator.forward, fit=("support_mu", "force_offset"), force_sensor=pushjax.ForceSensor(offset=bias),
+        forward=problem.estimator.forward, fit=("support_mu", "force_offset"),
+        force_sensor=pushjax.ForceSensor(offset=bias),
         force_noise=noise, sample_rate=problem.estimator.sample_rate,
         offset_prior=None if problem.estimator.offset_prior is None else np.asarray(
             problem.estimator.offset_prior),

@@ -228,11 +228,8 @@ class MLEEstimator(AbstractEstimator):
         else:
             if "force_offset" not in self.fit:
                 raise InputError("mle.offset_prior: needs 'force_offset' in fit")
-            try:
-                prior = np.asarray(offset_prior, dtype=float)
-            except (TypeError, ValueError):
-                prior = np.full((1,), np.nan)
-            if prior.shape != (2, 2) or not np.isfinite(prior).all() or not (prior[1] > 0).all():
+            prior = _finite_array(offset_prior, (2, 2))
+            if prior is None or not (prior[1] > 0).all():
                 raise InputError(
                     "mle.offset_prior: must be (mean [bx, by], std [sx, sy]) in dyn, finite, "
                     f"std > 0; got {offset_prior!r}"
@@ -241,11 +238,8 @@ class MLEEstimator(AbstractEstimator):
         if s0_prior is None:
             self.s0_prior = None
         else:
-            try:
-                s0p = np.asarray(s0_prior, dtype=float)
-            except (TypeError, ValueError):
-                s0p = np.full((1,), np.nan)
-            if s0p.shape != (2,) or not np.isfinite(s0p).all() or not s0p[1] > 0:
+            s0p = _finite_array(s0_prior, (2,))
+            if s0p is None or not s0p[1] > 0:
                 raise InputError(
                     f"mle.s0_prior: must be (mean, std) in cm, finite, std > 0; got {s0_prior!r}"
                 )
@@ -253,11 +247,8 @@ class MLEEstimator(AbstractEstimator):
         if s0_bounds is None:
             self.s0_bounds = None
         else:
-            try:
-                box = np.asarray(s0_bounds, dtype=float)
-            except (TypeError, ValueError):
-                box = np.full((1,), np.nan)
-            if box.shape != (2,) or not np.isfinite(box).all() or not box[0] < box[1]:
+            box = _finite_array(s0_bounds, (2,))
+            if box is None or not box[0] < box[1]:
                 raise InputError(
                     f"mle.s0_bounds: must be (lo, hi) in cm, finite, lo < hi; got {s0_bounds!r}"
                 )
@@ -330,3 +321,17 @@ class MLEEstimator(AbstractEstimator):
         """On-line estimates at `times` from the readings so far (see `mle_estimate`)."""
         del solver  # the model solves use the estimator's own settings
         return mle_estimate(self, MLEData(times, s_measured, valid), estimate0)
+
+
+def _finite_array(value, shape: tuple) -> np.ndarray | None:
+    """`value` as a float array of `shape` with finite entries, or None if it is not one
+    (not numeric, another shape, or NaN/inf): the common part of the checks of
+    `offset_prior`, `s0_prior` and `s0_bounds` in `MLEEstimator.__init__`, each of
+    which adds its own condition and message."""
+    try:
+        array = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        return None
+    if array.shape != shape or not np.isfinite(array).all():
+        return None
+    return array
