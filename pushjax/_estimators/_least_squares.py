@@ -210,6 +210,10 @@ def projected_levenberg_marquardt(
         candidate = jnp.where(jnp.all(jnp.isfinite(candidate)), candidate, best.params)
         return candidate, best, lam, accepted
 
+    # Traced once: the `jax.jit` wrapper keeps the jaxpr that `eval_shape` traces for the
+    # placeholder's shapes, and the loop body's call (same shapes) reuses it instead of
+    # tracing the residual and its forward-mode derivatives a second time.
+    evaluate = jax.jit(evaluate)
     # The first pass (i = 0) always replaces this placeholder "best" with p0's values.
     shapes = jax.eval_shape(evaluate, p0)
     placeholder = jax.tree.map(lambda x: jnp.zeros(x.shape, x.dtype), shapes)
