@@ -199,7 +199,12 @@ def sliding_vector_field(
     **Returns** `(d state / dt, ContactForce)`: the `(4,)` time derivative of `state`
     and the contact force $(f_n, f_t)$ per unit mass (cm/s²).
     """
-    s, u, omega, v_T, fin, F_T, F_n, tau = _common(system, state, v_F, a_F, friction)
+    return _sliding(system, _common(system, state, v_F, a_F, friction), sigma_mu)
+
+
+def _sliding(system: PushSystem, common, sigma_mu) -> tuple[Array, ContactForce]:
+    """`sliding_vector_field` from `_common`'s values (shared with `_rolling`)."""
+    s, u, omega, v_T, fin, F_T, F_n, tau = common
     r, d, rho = system.finger_radius, system.d, system.rho
     K = fin.a_Fn - 2.0 * omega * (v_T - fin.v_FT) + (r + d) * omega**2
     lever = u + sigma_mu * d
@@ -234,8 +239,12 @@ def frictionless_vector_field(
     return sliding_vector_field(system, state, v_F, a_F, 0.0, friction=friction)
 
 
-def _rolling(system: PushSystem, state: ContactState, v_F, a_F, friction=None):
-    s, u, omega, v_T, fin, F_T, F_n, tau = _common(system, state, v_F, a_F, friction)
+def _rolling(system: PushSystem, state: ContactState, v_F, a_F, friction=None, common=None):
+    """Rolling's `(ṡ, u̇, ω̇, v̇_T, ContactForce)`; `common`: `_common`'s values, when
+    the caller has them (`mode_vector_field` shares them with `_sliding`)."""
+    if common is None:
+        common = _common(system, state, v_F, a_F, friction)
+    s, u, omega, v_T, fin, F_T, F_n, tau = common
     r, d, rho = system.finger_radius, system.d, system.rho
     omega_dot = (u * fin.a_Fn - d * fin.a_FT + r * u * omega**2 + d * F_T - u * F_n + tau) / (
         u**2 + d**2 + rho**2
@@ -305,8 +314,12 @@ def mode_vector_field(
         mu_finite,
         jnp.where(mode == Mode.SLIDING_NEGATIVE, -mu_finite, 0.0),
     )
-    slide, f_slide = sliding_vector_field(system, state, v_F, a_F, sigma_mu, friction=friction)
-    *roll, f_roll = _rolling(system, state, v_F, a_F, friction)
+    # Both fields from one evaluation of the support friction (the same state and
+    # finger inputs): the friction is most of a field's program, and every field
+    # evaluation in a solve (stages, event conditions, mode selection) calls this.
+    common = _common(system, state, v_F, a_F, friction)
+    slide, f_slide = _sliding(system, common, sigma_mu)
+    *roll, f_roll = _rolling(system, state, v_F, a_F, common=common)
     rolling = mode == Mode.ROLLING
     field = jnp.where(rolling, jnp.stack(roll), slide)
     force = ContactForce(
