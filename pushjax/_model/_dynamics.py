@@ -173,6 +173,22 @@ def _common(system: PushSystem, state: ContactState, v_F, a_F, friction=None):
     return s, u, omega, v_T, fin, F_T, F_n, tau
 
 
+def frozen_friction(system: PushSystem, state: ContactState, v_F, a_F):
+    """Support friction evaluated once at `state` and the finger's `v_F`, `a_F`: a
+    `friction` callable (see `sliding_vector_field`) that returns those values, for the
+    fields and forces of several modes at one state (the friction does not depend on
+    the mode). Each evaluation of `contact_friction` is most of a field's program, so
+    sharing one keeps compiled programs smaller; the values are the same bits."""
+    s, u, omega, v_T = state[0], state[1], state[2], state[3]
+    fin = finger_in_contact_frame(system, s, v_F, a_F)
+    values = contact_friction(system, u, omega, v_T, fin.v_Fn - u * omega)
+
+    def friction(*_):
+        return values
+
+    return friction
+
+
 def sliding_vector_field(
     system: PushSystem, state: ContactState, v_F, a_F, sigma_mu, *, friction=None
 ) -> tuple[Array, ContactForce]:

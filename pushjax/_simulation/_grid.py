@@ -84,8 +84,7 @@ import numpy as np
 from .._model._dynamics import (
     Mode,
     contact_frame,
-    contact_friction,
-    finger_in_contact_frame,
+    frozen_friction,
     mode_vector_field,
     select_mode,
     slip_velocity,
@@ -428,12 +427,7 @@ def _grid_stage(system: PushSystem, push: Push, carry: _GridCarry, stage: _Stage
     x = jnp.where(live | held, x, _placeholder_state(system))
     v_F = jnp.where(held, carry.v_end, stage.v0 + at * stage.dt * stage.a)
     a_F = jnp.where(held, carry.a_end, stage.a)
-    fin = finger_in_contact_frame(system, x[0], v_F, a_F)
-    values = contact_friction(system, x[1], x[2], x[3], fin.v_Fn - x[1] * x[2])
-
-    def friction(*_):
-        return values
-
+    friction = frozen_friction(system, x, v_F, a_F)
     carry, sample_mode = jax.lax.cond(
         first,
         lambda c: _step_start(system, push, c, stage, y0, x, friction),

@@ -41,6 +41,7 @@ from .._model._dynamics import (
     SLIP_TOLERANCE,
     Mode,
     contact_frame,
+    frozen_friction,
     mode_vector_field,
     select_mode,
     sliding_denominator,
@@ -325,7 +326,9 @@ def _start_segment(system: PushSystem, y, mode, v_F, a_F):
     event `Condition.PAINLEVE`) an inconsistency.
     Returns `(mode, separated, inconsistent, switched)`.
     """
-    _, force = mode_vector_field(system, mode, y, v_F, a_F)
+    # One support friction for both modes' forces (the same state).
+    friction = frozen_friction(system, y, v_F, a_F)
+    _, force = mode_vector_field(system, mode, y, v_F, a_F, friction=friction)
     mu_c = system.contact_mu
     # Rolling-only contact (mu_c = inf) never leaves the cone. Without the isfinite
     # guard, a rolling f_n < 0 gives inf * f_n = -inf < |f_t|: the contact would "slide"
@@ -338,7 +341,7 @@ def _start_segment(system: PushSystem, y, mode, v_F, a_F):
     )
     slide = jnp.where(force.tangential > 0, Mode.SLIDING_NEGATIVE, Mode.SLIDING_POSITIVE)
     mode = jnp.where(off_cone, slide, mode).astype(jnp.int32)
-    _, force = mode_vector_field(system, mode, y, v_F, a_F)
+    _, force = mode_vector_field(system, mode, y, v_F, a_F, friction=friction)
     separated = force.normal < 0
     inconsistent = sliding_denominator(system, mode, y[1]) <= painleve_margin(system)
     return mode, separated, inconsistent, off_cone
@@ -418,8 +421,12 @@ def _after_segment(system: PushSystem, end: _SegmentEnd, mode, t, v_F, a_F, dura
     mode, and `_segment_outcome`'s `(finished, outcome)`.
     """
     v_end = v_F + a_F * (end.t_end - t)
-    which = jnp.argmax(violations(system, mode, end.y_end, v_end, a_F))
-    new_mode, new_y, switched = _switch_mode(system, which, mode, end.y_end, v_end, a_F)
+    # One support friction at the end state for the conditions and the switch.
+    friction = frozen_friction(system, end.y_end, v_end, a_F)
+    which = jnp.argmax(violations(system, mode, end.y_end, v_end, a_F, friction=friction))
+    new_mode, new_y, switched = _switch_mode(
+        system, which, mode, end.y_end, v_end, a_F, friction=friction
+    )
     new_mode = jnp.where(end.hit, new_mode, mode).astype(jnp.int32)
     # A failed solve keeps the state it reached; the push ends there.
     new_y = jnp.where(end.hit & ~end.failed, new_y, end.y_end)
@@ -427,7 +434,7 @@ def _after_segment(system: PushSystem, end: _SegmentEnd, mode, t, v_F, a_F, dura
     return new_mode, new_y, end.hit & switched, finished, outcome
 
 
-def _switch_mode(system: PushSystem, which, mode, y, v_F, a_F):
+def _switch_mode(system: PushSystem, which, mode, y, v_F, a_F, *, friction=None):
     r"""The mode (and state) after an event `which` (a `Condition`) at the state `y`.
 
     - Stick → slip (`CONE`): friction at the cone limit, sliding opposite to $f_t$.
@@ -437,8 +444,9 @@ def _switch_mode(system: PushSystem, which, mode, y, v_F, a_F):
     - Any other event leaves the mode as it is (it ends the push).
 
     Returns `(mode, y, switched)`, `switched` True for the two switching events.
+    `friction`: the support friction at `y` if already evaluated (`frozen_friction`).
     """
-    _, force = mode_vector_field(system, mode, y, v_F, a_F)
+    _, force = mode_vector_field(system, mode, y, v_F, a_F, friction=friction)
     mode_cone = jnp.where(force.tangential > 0, Mode.SLIDING_NEGATIVE, Mode.SLIDING_POSITIVE)
     tangent = contact_frame(system, y[0])[2]
     y_stuck = y.at[3].set(jnp.dot(v_F, tangent) + system.d * y[2])
