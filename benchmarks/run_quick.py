@@ -1,7 +1,7 @@
 """Run every benchmark's `--quick` mode, each in a fresh process (`--jobs N` at a time).
 
     python benchmarks/run_quick.py [--out DIR] [--cache DIR] [--only A,B] [--timeout S]
-                                   [--jobs N]
+                                   [--jobs N] [--optimize quick|default]
 
 What CI runs so that a benchmark that broke is noticed: each script in `benchmarks/`
 that is a benchmark (not a `_` helper) runs as `python benchmarks/NAME.py --quick
@@ -14,6 +14,10 @@ default a temporary directory removed at the end; `PUSHJAX_CACHE_DIR` the same),
 programs two benchmarks share compile once. A quick run writes its outputs and its
 results page under `DIR/NAME` (default: a temporary directory), never to
 `docs/results/`.
+
+`--optimize quick` (the default) compiles with XLA's backend optimisation level 0
+(`QUICK_COMPILE_FLAG`): the same programs, compiled faster, run slower; `--optimize
+default` keeps XLA's own level, as the full runs do.
 
 `--jobs N` runs N of them at once (CI: 2, one per core; nearly all of a quick run is
 XLA compiling on one thread). Prints each benchmark's wall time, CPU time (its own
@@ -38,24 +42,52 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
 
-#: The benchmarks, in the order they start: the longest first (quick-mode CPU seconds in
-#: a clean-clone CI run of 8f4323b, 2 cores: estimate_mitpush 210, estimators 150,
-#: simulate 80, theorem3 78, calibration 65, table1 56, newton_vs_gho 48,
-#: newton_information 41, polygon_search 39, observability 7), so that with `--jobs 2`
-#: no long one is left running alone at the end.
+#: The benchmarks, in the order they start: the longest first (quick-mode CPU seconds,
+#: `--jobs 2 --optimize quick` on 2 cores at e0b1996: estimators 89, estimate_mitpush 58,
+#: simulate 42, theorem3 39, calibration 41, newton_vs_gho 31, estimate_mismatch 28,
+#: table1 28, polygon_search 20, newton_information 19, observability 5), so that with
+#: `--jobs 2` no long one is left running alone at the end.
 BENCHMARKS = (
-    "estimate_mitpush",
-    "estimate_mismatch",
     "estimators",
+    "estimate_mitpush",
     "simulate",
     "theorem3",
     "calibration",
-    "table1",
     "newton_vs_gho",
-    "newton_information",
+    "estimate_mismatch",
+    "table1",
     "polygon_search",
+    "newton_information",
     "observability",
 )
+
+
+#: XLA's backend (LLVM) optimisation level 0 for quick runs: a quick run is nearly all
+#: compiling, and its numbers mean nothing. The programs (the HLO) are the same, so the
+#: code paths are; the machine code is unoptimised: it compiles faster and runs
+#: slower, and round-off may differ. Measured on 2 cores (run_quick --jobs 2, e0b1996):
+#: 271 s wall, 531 CPU-s at the default level with the tests' compile cache; 208 s,
+#: 399 CPU-s at level 0 from an empty cache; every benchmark passed both ways.
+QUICK_COMPILE_FLAG = "--xla_backend_optimization_level=0"
+
+
+def _add_quick_compile_flag() -> None:
+    """Add `QUICK_COMPILE_FLAG` to `XLA_FLAGS` unless it sets an optimisation level
+    already, and only for the `jaxlib` releases where it was checked to exist
+    (`_pushjax_cli.CHECKED_JAXLIB`: XLA aborts on a flag it does not know)."""
+    import importlib.metadata
+
+    import _pushjax_cli
+
+    flags = os.environ.get("XLA_FLAGS", "")
+    if "xla_backend_optimization_level" in flags:
+        return
+    try:
+        version = importlib.metadata.version("jaxlib")
+    except importlib.metadata.PackageNotFoundError:
+        return
+    if ".".join(version.split(".")[:2]) in _pushjax_cli.CHECKED_JAXLIB:
+        os.environ["XLA_FLAGS"] = f"{flags} {QUICK_COMPILE_FLAG}".strip()
 
 
 def _run_one(name: str, out: Path, env: dict, args) -> tuple:
@@ -89,6 +121,13 @@ def main(argv=None) -> int:
     p.add_argument("--timeout", type=float, default=600.0, help="seconds per benchmark")
     p.add_argument("--python", default=sys.executable, help="the interpreter to run them with")
     p.add_argument("--jobs", type=int, default=1, help="benchmarks run at once (default 1)")
+    p.add_argument(
+        "--optimize",
+        choices=("quick", "default"),
+        default="quick",
+        help="quick (default): compile with XLA's backend optimisation level 0 "
+        f"({QUICK_COMPILE_FLAG}); default: XLA's own level, as the full runs",
+    )
     args = p.parse_args(argv)
     names = [n for n in args.only.split(",") if n] or list(BENCHMARKS)
     unknown = sorted(set(names) - set(BENCHMARKS))
@@ -117,6 +156,8 @@ def main(argv=None) -> int:
     import _pushjax_cli
 
     _pushjax_cli.configure_xla()  # sets XLA_FLAGS in this environment, inherited below
+    if args.optimize == "quick":
+        _add_quick_compile_flag()
     env = {
         **os.environ,
         "EQX_ON_ERROR": "nan",

@@ -112,39 +112,39 @@ def pytest_configure(config):
 
 
 #: Seconds each of the slowest files took (summed test time, a cold `pytest -n 2` of
-#: 65dcb28 on 2 cores, junit report; test_mle_online less the two cuts of 114c8ba and
-#: 11359aa, measured per test): the files are collected in this order, longest first,
-#: and xdist (`--dist=loadfile --no-loadscope-reorder`) hands them out in that order,
-#: so that no worker is left running a long file alone at the end. Files not listed
-#: (under 25 s) follow in name order. Approximate: only the order matters.
+#: e0b1996 on 2 cores, per-test times from a `jax.monitoring` plugin): the files are
+#: collected in this order, longest first, and xdist (`--dist=loadfile
+#: --no-loadscope-reorder`) hands them out in that order, so that no worker is left
+#: running a long file alone at the end. Files not listed (under 15 s) follow in name
+#: order. Approximate: only the order matters.
 FILE_SECONDS = {
-    "test_mle_online.py": 226,
-    "test_mle.py": 226,
-    "test_estimate.py": 163,
-    "test_newton.py": 150,
-    "test_notebooks.py": 143,
-    "test_simulate_batch.py": 131,
-    "test_table1_estimators.py": 86,
-    "test_table1.py": 79,
-    "test_support_pressure.py": 75,
-    "test_sensor_trial.py": 72,
-    "test_calibration.py": 72,
-    "test_grid_simulation.py": 69,
-    "test_polygon_search.py": 65,
-    "test_gho.py": 63,
-    "test_ekf.py": 62,
-    "test_compile_cache.py": 60,
-    "test_friction_jet.py": 49,
-    "test_observability.py": 47,
-    "test_mle_options.py": 43,
-    "test_distributed.py": 42,
-    "test_maximal_coordinates.py": 37,
-    "test_calibration_cli.py": 34,
-    "test_scenario_cli.py": 30,
-    "test_simulate_regressions.py": 29,
-    "test_mitpush.py": 29,
-    "test_force_sensor.py": 29,
-    "test_mode_switching.py": 27,
+    "test_mle_online.py": 149,
+    "test_mle.py": 144,
+    "test_newton.py": 111,
+    "test_notebooks.py": 104,
+    "test_estimate.py": 101,
+    "test_simulate_batch.py": 99,
+    "test_table1.py": 70,
+    "test_table1_estimators.py": 61,
+    "test_support_pressure.py": 52,
+    "test_calibration.py": 52,
+    "test_gho.py": 51,
+    "test_compile_cache.py": 50,
+    "test_friction_jet.py": 47,
+    "test_mle_options.py": 46,
+    "test_ekf.py": 46,
+    "test_polygon_search.py": 45,
+    "test_grid_simulation.py": 44,
+    "test_sensor_trial.py": 36,
+    "test_observability.py": 36,
+    "test_distributed.py": 31,
+    "test_calibration_cli.py": 24,
+    "test_force_sensor.py": 23,
+    "test_scenario_cli.py": 20,
+    "test_mitpush.py": 20,
+    "test_simulate_regressions.py": 19,
+    "test_friction.py": 17,
+    "test_maximal_coordinates.py": 16,
 }
 
 
