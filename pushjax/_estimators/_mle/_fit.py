@@ -130,6 +130,14 @@ def _restart(est, data, mask, t1, theta, iterations) -> tuple[_Fit, Array]:
     Returns `(fit, grid_cost)`. The grid separates the basins on either side of the
     fold; refining only its minima keeps a restart to a few fits.
     """
+    points, grid_cost = _restart_points(est, data, mask, t1, theta)
+    fit = _refine(est, data, mask, t1, points, points.shape[0], est.damping, iterations)
+    return fit, grid_cost
+
+
+def _restart_points(est, data, mask, t1, theta) -> tuple[Array, Array]:
+    """The grid of a restart (`_restart`): its starting points `(REFINED_MINIMA + 1, P)`
+    (the grid's lowest local minima in u₀, then `theta`) and the grid's costs."""
     starts = _starts(est, data, theta)
     grid = starts[:-1]
     grid_cost = jax.vmap(lambda q: _profiled_cost(est, data, mask, t1, q))(grid)
@@ -144,10 +152,29 @@ def _restart(est, data, mask, t1, theta, iterations) -> tuple[_Fit, Array]:
     chosen = jnp.where(
         jnp.isfinite(minima[chosen]), chosen, jnp.argsort(grid_cost)[:REFINED_MINIMA]
     )
-    points = jnp.concatenate([grid[chosen], theta[None]])
-    fits = jax.lax.map(lambda t0: _steps(est, data, mask, t1, t0, est.damping, iterations), points)
-    best = jnp.argmin(fits.cost)
-    return jax.tree.map(lambda a: a[best], fits), grid_cost
+    return jnp.concatenate([grid[chosen], theta[None]]), grid_cost
+
+
+def _refine(est, data, mask, t1, points, count, damping, iterations) -> _Fit:
+    """`_steps` from each of the first `count` rows of `points` in turn (`count` may be
+    traced: the on-line updates refine one point, their restarts all of them); the
+    lowest cost wins, the first of equal ones (as `argmin`).
+
+    One loop over the starts, so that a program holds one copy of the residual's
+    forward-mode derivatives (the largest part of a fit's program) however many
+    starts it refines: the on-line estimator's restarts and its warm updates share it.
+    """
+    # Traced once: the loop body reuses the jaxpr that eval_shape traces (same shapes).
+    steps = jax.jit(lambda p: _steps(est, data, mask, t1, p, damping, iterations))
+    shapes = jax.eval_shape(steps, points[0])
+    placeholder = jax.tree.map(lambda x: jnp.zeros(x.shape, x.dtype), shapes)
+
+    def body(k, best):
+        fit = steps(points[k])
+        take = (k == 0) | (fit.cost < best.cost)
+        return jax.tree.map(lambda a, b: jnp.where(take, a, b), fit, best)
+
+    return jax.lax.fori_loop(0, count, body, placeholder)
 
 
 def _covariance(jacobian: Array) -> tuple[Array, Array]:

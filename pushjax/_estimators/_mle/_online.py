@@ -24,12 +24,12 @@ from ._fit import (
     _log_evidence,
     _posterior,
     _profiled_cost,
-    _restart,
+    _refine,
+    _restart_points,
     _s0_shifts,
     _starts,
     _state_std,
     _status,
-    _steps,
 )
 from ._model import _model, _project, _residual
 from ._parameters import (
@@ -136,11 +136,27 @@ def _online(est: MLEEstimator, data: MLEData, estimate0: Array) -> EstimatorRun:
         j, j_ahead, is_restart, iterations = xs
         mask = sample <= j
         t1 = data.times[j_ahead]
-        fit = jax.lax.cond(
-            is_restart,
-            lambda: _restart(est, data, mask, t1, theta, iterations)[0],
-            lambda: _steps(est, data, mask, t1, theta, lam, est.iterations),
+        # A restart refines the grid's minima and θ (`_restart`), an update θ alone; one
+        # `_refine` serves both, so the program holds one copy of the fit's derivatives.
+        def start(restart):
+            if restart:
+                points = _restart_points(est, data, mask, t1, theta)[0]
+                settings = (points.shape[0], est.damping, iterations)
+            else:
+                points = jnp.broadcast_to(theta, (REFINED_MINIMA + 1, theta.shape[0]))
+                settings = (1, lam, est.iterations)
+            count, damping, n = settings
+            return (
+                points,
+                jnp.asarray(count, jnp.int32),
+                jnp.asarray(damping, float),
+                jnp.asarray(n, jnp.int32),
+            )
+
+        points, count, damping, n = jax.lax.cond(
+            is_restart, lambda: start(True), lambda: start(False)
         )
+        fit = _refine(est, data, mask, t1, points, count, damping, n)
         cov, singular = _covariance(fit.jacobian)
         pad = jnp.concatenate([fit.states, jnp.broadcast_to(fit.states[-1], (step, 4))])
         sens = jnp.concatenate(
