@@ -179,9 +179,7 @@ def frozen_friction(system: PushSystem, state: ContactState, v_F, a_F):
     fields and forces of several modes at one state (the friction does not depend on
     the mode). Each evaluation of `contact_friction` is most of a field's program, so
     sharing one keeps compiled programs smaller; the values are the same bits."""
-    s, u, omega, v_T = state[0], state[1], state[2], state[3]
-    fin = finger_in_contact_frame(system, s, v_F, a_F)
-    values = contact_friction(system, u, omega, v_T, fin.v_Fn - u * omega)
+    values = _common(system, state, v_F, a_F)[5:]  # (F_T, F_n, tau)
 
     def friction(*_):
         return values
@@ -255,11 +253,9 @@ def frictionless_vector_field(
     return sliding_vector_field(system, state, v_F, a_F, 0.0, friction=friction)
 
 
-def _rolling(system: PushSystem, state: ContactState, v_F, a_F, friction=None, common=None):
-    """Rolling's `(ṡ, u̇, ω̇, v̇_T, ContactForce)`; `common`: `_common`'s values, when
-    the caller has them (`mode_vector_field` shares them with `_sliding`)."""
-    if common is None:
-        common = _common(system, state, v_F, a_F, friction)
+def _rolling(system: PushSystem, common):
+    """Rolling's `(ṡ, u̇, ω̇, v̇_T, ContactForce)` from `_common`'s values (shared with
+    `_sliding` in `mode_vector_field`)."""
     s, u, omega, v_T, fin, F_T, F_n, tau = common
     r, d, rho = system.finger_radius, system.d, system.rho
     omega_dot = (u * fin.a_Fn - d * fin.a_FT + r * u * omega**2 + d * F_T - u * F_n + tau) / (
@@ -296,7 +292,7 @@ def rolling_vector_field(
     s, u, omega = state
     v_T = _dot2(v_F, contact_frame(system, s)[2]) + system.d * omega
     s_dot, u_dot, omega_dot, _, force = _rolling(
-        system, jnp.stack([s, u, omega, v_T]), v_F, a_F, friction
+        system, _common(system, jnp.stack([s, u, omega, v_T]), v_F, a_F, friction)
     )
     return jnp.stack([s_dot, u_dot, omega_dot]), force
 
@@ -335,7 +331,7 @@ def mode_vector_field(
     # evaluation in a solve (stages, event conditions, mode selection) calls this.
     common = _common(system, state, v_F, a_F, friction)
     slide, f_slide = _sliding(system, common, sigma_mu)
-    *roll, f_roll = _rolling(system, state, v_F, a_F, common=common)
+    *roll, f_roll = _rolling(system, common)
     rolling = mode == Mode.ROLLING
     field = jnp.where(rolling, jnp.stack(roll), slide)
     force = ContactForce(
