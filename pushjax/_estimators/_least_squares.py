@@ -47,6 +47,7 @@ __all__ = [
     "levenberg_marquardt_update",
     "marquardt_step",
     "projected_levenberg_marquardt",
+    "traced_once",
 ]
 
 #: λ is divided by this after an accepted step (towards Gauss–Newton).
@@ -166,6 +167,17 @@ class JacobianPoint(NamedTuple):
     ok: Array
 
 
+def traced_once(fn, *example):
+    """`fn` under `jax.jit`, and zeros shaped like `fn(*example)`: the initial carry of a
+    loop whose body calls `fn`. The jit keeps the jaxpr that `jax.eval_shape` traced for
+    the shapes, so the body's call (same shapes) reuses it instead of tracing `fn` (a
+    residual and its forward-mode derivatives through a solve) a second time; the
+    compiled program is the same."""
+    fn = jax.jit(fn)
+    shapes = jax.eval_shape(fn, *example)
+    return fn, jax.tree.map(lambda x: jnp.zeros(x.shape, x.dtype), shapes)
+
+
 def projected_levenberg_marquardt(
     residual, p0: Array, damping, iterations, project, *, aux_jacobian: bool = False
 ):
@@ -210,13 +222,8 @@ def projected_levenberg_marquardt(
         candidate = jnp.where(jnp.all(jnp.isfinite(candidate)), candidate, best.params)
         return candidate, best, lam, accepted
 
-    # Traced once: the `jax.jit` wrapper keeps the jaxpr that `eval_shape` traces for the
-    # placeholder's shapes, and the loop body's call (same shapes) reuses it instead of
-    # tracing the residual and its forward-mode derivatives a second time.
-    evaluate = jax.jit(evaluate)
     # The first pass (i = 0) always replaces this placeholder "best" with p0's values.
-    shapes = jax.eval_shape(evaluate, p0)
-    placeholder = jax.tree.map(lambda x: jnp.zeros(x.shape, x.dtype), shapes)
+    evaluate, placeholder = traced_once(evaluate, p0)
     carry = (p0, placeholder, jnp.asarray(damping, float), jnp.asarray(0, jnp.int32))
     _, best, lam, accepted = jax.lax.fori_loop(0, iterations + 1, body, carry)
     return best.params, best.residual, best.jacobian, best.aux, best.ok, lam, accepted

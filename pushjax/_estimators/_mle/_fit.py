@@ -12,7 +12,7 @@ import jax.numpy as jnp
 from ..._model._dynamics import world_pose
 from ..._model._push import finger_motion
 from ..._types import Array
-from .._least_squares import projected_levenberg_marquardt
+from .._least_squares import projected_levenberg_marquardt, traced_once
 from ._model import _project, _residual
 from ._parameters import (
     SINGULAR_RATIO,
@@ -164,10 +164,9 @@ def _refine(est, data, mask, t1, points, count, damping, iterations) -> _Fit:
     forward-mode derivatives (the largest part of a fit's program) however many
     starts it refines: the on-line estimator's restarts and its warm updates share it.
     """
-    # Traced once: the loop body reuses the jaxpr that eval_shape traces (same shapes).
-    steps = jax.jit(lambda p: _steps(est, data, mask, t1, p, damping, iterations))
-    shapes = jax.eval_shape(steps, points[0])
-    placeholder = jax.tree.map(lambda x: jnp.zeros(x.shape, x.dtype), shapes)
+    steps, placeholder = traced_once(
+        lambda p: _steps(est, data, mask, t1, p, damping, iterations), points[0]
+    )
 
     def body(k, best):
         fit = steps(points[k])

@@ -138,23 +138,24 @@ def _online(est: MLEEstimator, data: MLEData, estimate0: Array) -> EstimatorRun:
         t1 = data.times[j_ahead]
         # A restart refines the grid's minima and θ (`_restart`), an update θ alone; one
         # `_refine` serves both, so the program holds one copy of the fit's derivatives.
-        def start(restart):
-            if restart:
-                points = _restart_points(est, data, mask, t1, theta)[0]
-                settings = (points.shape[0], est.damping, iterations)
-            else:
-                points = jnp.broadcast_to(theta, (REFINED_MINIMA + 1, theta.shape[0]))
-                settings = (1, lam, est.iterations)
-            count, damping, n = settings
-            return (
-                points,
-                jnp.asarray(count, jnp.int32),
-                jnp.asarray(damping, float),
-                jnp.asarray(n, jnp.int32),
-            )
+        def start(points, count, damping, n):  # one dtype for either branch of the cond
+            i32 = jnp.int32
+            return points, jnp.asarray(count, i32), jnp.asarray(damping, float), jnp.asarray(n, i32)
 
         points, count, damping, n = jax.lax.cond(
-            is_restart, lambda: start(True), lambda: start(False)
+            is_restart,
+            lambda: start(
+                _restart_points(est, data, mask, t1, theta)[0],
+                REFINED_MINIMA + 1,
+                est.damping,
+                iterations,
+            ),
+            lambda: start(
+                jnp.broadcast_to(theta, (REFINED_MINIMA + 1, theta.shape[0])),
+                1,
+                lam,
+                est.iterations,
+            ),
         )
         fit = _refine(est, data, mask, t1, points, count, damping, n)
         cov, singular = _covariance(fit.jacobian)
