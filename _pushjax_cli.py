@@ -46,14 +46,20 @@ def configure_xla() -> bool:
     flags = os.environ.get("XLA_FLAGS", "")
     if "xla_cpu_use_fusion_emitters" in flags or os.environ.get("PUSHJAX_XLA_DEFAULTS") == "1":
         return False
+    if not jaxlib_checked():
+        return False
+    os.environ["XLA_FLAGS"] = f"{flags} {FAST_COMPILE_FLAG}".strip()
+    return True
+
+
+def jaxlib_checked() -> bool:
+    """Whether the installed `jaxlib` is one of `CHECKED_JAXLIB` (major.minor), where
+    the XLA flags that pushjax's entry points set were checked to exist."""
     try:
         version = importlib.metadata.version("jaxlib")
     except importlib.metadata.PackageNotFoundError:
         return False
-    if ".".join(version.split(".")[:2]) not in CHECKED_JAXLIB:
-        return False
-    os.environ["XLA_FLAGS"] = f"{flags} {FAST_COMPILE_FLAG}".strip()
-    return True
+    return ".".join(version.split(".")[:2]) in CHECKED_JAXLIB
 
 
 #: Options that make the command line print and exit without running a command.

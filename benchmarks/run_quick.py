@@ -74,19 +74,11 @@ QUICK_COMPILE_FLAG = "--xla_backend_optimization_level=0"
 def _add_quick_compile_flag() -> None:
     """Add `QUICK_COMPILE_FLAG` to `XLA_FLAGS` unless it sets an optimisation level
     already, and only for the `jaxlib` releases where it was checked to exist
-    (`_pushjax_cli.CHECKED_JAXLIB`: XLA aborts on a flag it does not know)."""
-    import importlib.metadata
-
+    (`_pushjax_cli.jaxlib_checked`: XLA aborts on a flag it does not know)."""
     import _pushjax_cli
 
     flags = os.environ.get("XLA_FLAGS", "")
-    if "xla_backend_optimization_level" in flags:
-        return
-    try:
-        version = importlib.metadata.version("jaxlib")
-    except importlib.metadata.PackageNotFoundError:
-        return
-    if ".".join(version.split(".")[:2]) in _pushjax_cli.CHECKED_JAXLIB:
+    if "xla_backend_optimization_level" not in flags and _pushjax_cli.jaxlib_checked():
         os.environ["XLA_FLAGS"] = f"{flags} {QUICK_COMPILE_FLAG}".strip()
 
 
