@@ -43,12 +43,20 @@ def configure_xla() -> bool:
     one of `CHECKED_JAXLIB`. Only entry points call it (the console script, the
     benchmarks, the test suite); `import pushjax` changes no flag.
     """
+    if os.environ.get("PUSHJAX_XLA_DEFAULTS") == "1":
+        return False
+    return add_xla_flag(FAST_COMPILE_FLAG)
+
+
+def add_xla_flag(flag: str) -> bool:
+    """Append `flag` (`--name=value`) to `XLA_FLAGS`, before JAX starts, and say if it
+    did: not when `XLA_FLAGS` names the flag already (the user's choice wins), nor when
+    the installed `jaxlib` is not one of `CHECKED_JAXLIB` (XLA aborts the process on a
+    flag it does not know). Used by `configure_xla` and `benchmarks/run_quick.py`."""
     flags = os.environ.get("XLA_FLAGS", "")
-    if "xla_cpu_use_fusion_emitters" in flags or os.environ.get("PUSHJAX_XLA_DEFAULTS") == "1":
+    if flag.split("=", 1)[0].lstrip("-") in flags or not jaxlib_checked():
         return False
-    if not jaxlib_checked():
-        return False
-    os.environ["XLA_FLAGS"] = f"{flags} {FAST_COMPILE_FLAG}".strip()
+    os.environ["XLA_FLAGS"] = f"{flags} {flag}".strip()
     return True
 
 

@@ -71,17 +71,6 @@ BENCHMARKS = (
 QUICK_COMPILE_FLAG = "--xla_backend_optimization_level=0"
 
 
-def _add_quick_compile_flag() -> None:
-    """Add `QUICK_COMPILE_FLAG` to `XLA_FLAGS` unless it sets an optimisation level
-    already, and only for the `jaxlib` releases where it was checked to exist
-    (`_pushjax_cli.jaxlib_checked`: XLA aborts on a flag it does not know)."""
-    import _pushjax_cli
-
-    flags = os.environ.get("XLA_FLAGS", "")
-    if "xla_backend_optimization_level" not in flags and _pushjax_cli.jaxlib_checked():
-        os.environ["XLA_FLAGS"] = f"{flags} {QUICK_COMPILE_FLAG}".strip()
-
-
 def _run_one(name: str, out: Path, env: dict, args) -> tuple:
     """One benchmark's quick mode in its own process: (name, wall s, CPU s of that
     process, exit code or "timeout", its output)."""
@@ -149,7 +138,8 @@ def main(argv=None) -> int:
 
     _pushjax_cli.configure_xla()  # sets XLA_FLAGS in this environment, inherited below
     if args.optimize == "quick":
-        _add_quick_compile_flag()
+        # Unless XLA_FLAGS sets a level already; only on the checked jaxlib releases.
+        _pushjax_cli.add_xla_flag(QUICK_COMPILE_FLAG)
     env = {
         **os.environ,
         "EQX_ON_ERROR": "nan",

@@ -152,3 +152,26 @@ def test_configure_xla_adds_the_flag_once_and_leaves_a_users_choice(monkeypatch)
     assert not _pushjax_cli.configure_xla() and "XLA_FLAGS" not in os.environ
     monkeypatch.setattr(importlib.metadata, "version", lambda name: "0.10.0")
     assert _pushjax_cli.configure_xla() and os.environ["XLA_FLAGS"] == flag
+
+
+def test_add_xla_flag_appends_once_and_leaves_a_users_setting(monkeypatch):
+    """`add_xla_flag` (`configure_xla`'s and `benchmarks/run_quick.py`'s): appended
+    after the user's flags, once; never over the user's own value of the same flag,
+    nor on a jaxlib where the flags were not checked."""
+    import importlib.metadata
+
+    import _pushjax_cli
+
+    flag = "--xla_backend_optimization_level=0"  # run_quick.QUICK_COMPILE_FLAG
+    monkeypatch.setattr(importlib.metadata, "version", lambda name: "0.10.2")
+    monkeypatch.setenv("XLA_FLAGS", "--xla_cpu_use_fusion_emitters=false")
+    assert _pushjax_cli.add_xla_flag(flag)
+    assert os.environ["XLA_FLAGS"] == f"--xla_cpu_use_fusion_emitters=false {flag}"
+    assert not _pushjax_cli.add_xla_flag(flag)
+    assert os.environ["XLA_FLAGS"].count("optimization_level") == 1
+    monkeypatch.setenv("XLA_FLAGS", "--xla_backend_optimization_level=2")
+    assert not _pushjax_cli.add_xla_flag(flag)
+    assert os.environ["XLA_FLAGS"] == "--xla_backend_optimization_level=2"
+    monkeypatch.delenv("XLA_FLAGS")
+    monkeypatch.setattr(importlib.metadata, "version", lambda name: "0.11.0")
+    assert not _pushjax_cli.add_xla_flag(flag) and "XLA_FLAGS" not in os.environ
