@@ -34,6 +34,26 @@ contact mode chosen at each step's start (its program compiles several times fas
 its contact force is within a percent or two of a force sensor's noise of the
 simulator's).
 
+**Vibration.** With `force_vibration=κ` the force readings' error is not isotropic:
+a real arm's readings swing in size with the force (vibration, stick–slip) while
+their direction holds. The reading $\tilde f_i$ then has covariance
+$\Sigma_i = \sigma_f^2 I + \kappa^2 g_i g_i^\top$, with $g_i$ the predicted reading
+less the offset: $\sigma_f$ across $g_i$, $\sqrt{\sigma_f^2 + \kappa^2\lVert
+g_i\rVert^2}$ along it (a multiplicative error of relative standard deviation κ plus
+white noise). The residuals are the error's parts along and across $g_i$, each
+whitened by its own standard deviation, and one more per sample,
+$\sqrt{\log\det(\Sigma_i/\sigma_f^2)} = \sqrt{\log(1 + \kappa^2\lVert g_i
+\rVert^2/\sigma_f^2)}$: with it $\lVert r\rVert^2$ is the Gaussian $-2\log$
+likelihood of $\Sigma_i$ (up to a constant), whose variance depends on θ; without it
+the fit would favour a larger force, of larger variance. Where $\kappa\lVert g_i
+\rVert$ vanishes the error is whitened by $\sigma_f$ alone (double-`where`). The
+robust loss applies to the two whitened parts. The Gauss–Newton information $J^\top J$
+of these residuals holds the mean's information exactly and the variance's only
+approximately ($\tfrac14(\partial\log v)^2(1 + 1/\log(v/\sigma_f^2))$ per reading
+against Fisher's $\tfrac12(\partial\log v)^2$, $v$ the variance along $g_i$); the
+force's direction, which carries most of what the readings say about the contact,
+enters through the mean.
+
 **Robust losses.** `loss="huber"` or `"cauchy"` replaces $\tfrac12 r_i^2$ by
 $\rho(r_i)$ (Huber 1964: $r^2/2$ for $|r| \le k$, $k|r| - k^2/2$ beyond; Cauchy:
 $\tfrac{k^2}2\log(1 + r^2/k^2)$), for readings with outliers (a force sensor's

@@ -63,7 +63,10 @@ class MLEEstimator(AbstractEstimator):
       (raw force-sensor readings) or `"both"`.
     - `force_sensor`: the `pushjax.ForceSensor` (its known offset, rotation and gain,
       or the starting guess of those in `fit`); `force_noise`: σ_f of each raw
-      reading, dyn (default 1000 dyn = 0.01 N).
+      reading, dyn (default 1000 dyn = 0.01 N); `force_vibration`: None (default:
+      isotropic noise) or κ ≥ 0, the readings' relative vibration along the force
+      (package docs, "Vibration": standard deviation $\sqrt{\sigma_f^2 +
+      \kappa^2\lVert f\rVert^2}$ along the predicted force, σ_f across it).
     - `sample_rate`: the sensor rate, Hz (default 2000).
     - `update_interval`: time between on-line updates, s (default 0.01).
     - `iterations`: Levenberg–Marquardt steps per warm update (default 1: the data
@@ -120,6 +123,7 @@ class MLEEstimator(AbstractEstimator):
     noise: Array
     force_sensor: ForceSensor
     force_noise: Array
+    force_vibration: Array | None
     damping: Array
     omega_bound: Array
     contact: str = eqx.field(static=True)
@@ -158,6 +162,7 @@ class MLEEstimator(AbstractEstimator):
         measurement: str = "angle",
         force_sensor: ForceSensor | None = None,
         force_noise: float = 1000.0,
+        force_vibration: float | None = None,
         sample_rate: float = 2000.0,
         update_interval: float = 0.01,
         iterations: int = 1,
@@ -210,6 +215,17 @@ class MLEEstimator(AbstractEstimator):
             raise InputError(f"mle.force_sensor: must be a ForceSensor, got {force_sensor!r}")
         self.force_sensor = ForceSensor() if force_sensor is None else force_sensor
         self.force_noise = jnp.asarray(positive_number(force_noise, "mle.force_noise"))
+        if force_vibration is None:
+            self.force_vibration = None
+        else:
+            if measurement == "angle":
+                raise InputError("mle.force_vibration: needs force readings (measurement)")
+            kappa = _finite_array(force_vibration, ())
+            if kappa is None or not kappa >= 0:
+                raise InputError(
+                    f"mle.force_vibration: must be a finite number >= 0, got {force_vibration!r}"
+                )
+            self.force_vibration = jnp.asarray(kappa)
         self.sample_rate = positive_number(sample_rate, "mle.sample_rate")
         interval = positive_number(update_interval, "mle.update_interval")
         self.update_interval = max(1, round(interval * self.sample_rate))

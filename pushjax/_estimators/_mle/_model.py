@@ -166,13 +166,46 @@ def _residual(est: MLEEstimator, theta: Array, data: MLEData, mask: Array, t1):
         raw_valid = data.valid if data.raw_valid is None else data.raw_valid
         use = (mask & raw_valid)[:, None]
         raw_safe = jnp.where(use, data.raw, 0.0)
-        whitened = _robust(est, (predicted - raw_safe) / est.force_noise)
-        r.append(jnp.where(use, whitened, 0.0).reshape(-1))
+        error = predicted - raw_safe
+        if est.force_vibration is None:
+            whitened = _robust(est, error / est.force_noise)
+            r.append(jnp.where(use, whitened, 0.0).reshape(-1))
+        else:
+            whitened, log_scale = _vibrating(est, fitted_sensor(est, parts), predicted, error)
+            r.append(jnp.where(use, _robust(est, whitened), 0.0).reshape(-1))
+            r.append(jnp.where(use[:, 0], log_scale, 0.0))
     if est.offset_prior is not None:
         r.append((parts["force_offset"] - est.offset_prior[0]) / est.offset_prior[1])
     if est.s0_prior is not None:
         r.append(((theta[0] - est.s0_prior[0]) / est.s0_prior[1])[None])
     return jnp.concatenate(r), (states, ok)
+
+
+def _vibrating(est: MLEEstimator, sensor: ForceSensor, predicted: Array, error: Array):
+    r"""Whitened force residuals under vibration (package docs, "Vibration").
+
+    The reading's error `error` `(K, 2)` splits into its parts along and across the
+    predicted force $g$ (the predicted reading `predicted` less the offset $b$): along
+    $g$ its standard deviation is $\sigma_\parallel = \sqrt{\sigma_f^2 + \kappa^2
+    \lVert g\rVert^2}$, across it $\sigma_f$. Returns the whitened parts `(K, 2)` and
+    the scale terms `(K,)` $\sqrt{\log(\sigma_\parallel^2/\sigma_f^2)}$, whose squares
+    are the log-determinant $2\log(\sigma_\parallel/\sigma_f)$ of the Gaussian
+    likelihood (without them the fit would favour a larger force, of larger variance).
+    Smooth at $g = 0$ (double-`where`).
+    """
+    sigma, kappa = est.force_noise, est.force_vibration
+    g = predicted - sensor.offset
+    g2 = jnp.sum(g * g, axis=-1)
+    ratio = kappa * kappa * g2 / (sigma * sigma)
+    # Where the predicted force (or κ) vanishes the error is isotropic: whitened by σ_f.
+    strong = ratio > 1e-12
+    g2_safe = jnp.where(strong, g2, 1.0)
+    d = g / jnp.sqrt(g2_safe)[:, None]
+    along = jnp.sum(error * d, axis=-1) / jnp.sqrt(1.0 + ratio)
+    across = error[:, 1] * d[:, 0] - error[:, 0] * d[:, 1]
+    whitened = jnp.where(strong[:, None], jnp.stack([along, across], axis=-1), error) / sigma
+    log_scale = jnp.where(strong, jnp.sqrt(jnp.log1p(jnp.where(strong, ratio, 1.0))), 0.0)
+    return whitened, log_scale
 
 
 def predicted_readings(est: MLEEstimator, data: MLEData, theta: Array) -> dict[str, Array]:
