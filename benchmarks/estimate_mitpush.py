@@ -10,10 +10,12 @@ scatters by about 5°. Each file is read back, estimated (`estimate_recording`,
 unknowns s₀, u₀, μ, bias; Huber loss), and scored against the simulated truth.
 
 The Cramér–Rao bound is that of the same data under the estimator's noise model
-(white Gaussian force noise, no oscillation) and forward model (the fixed grid,
-`forward="grid"`, as the recording fit runs), at the true parameters
-(`pushjax.mle_information`); the oscillation is outside the model, so the estimator
-cannot reach it. The baseline is "the object does not move".
+(white Gaussian force noise and a vibration along the force, `force_vibration` κ =
+0.2/√2, the oscillation's relative standard deviation, taken as white) and forward
+model (the fixed grid, `forward="grid"`, as the recording fit runs), at the true
+parameters (`pushjax.mle_information`); the oscillation is a 14 Hz sine, correlated
+in time, which the white vibration model only approximates. The baseline is "the
+object does not move".
 
     python benchmarks/estimate_mitpush.py [--trials 10] [--out results/bench_estimate_mitpush]
 
@@ -25,9 +27,9 @@ Targets (a full run exits 1 when it misses one), each against the baseline "the 
 does not move" (its u₀ is the middle of the edge), which an estimate of the motion
 must beat to be worth anything: the RMS over the trials of the final position error,
 of the final yaw error and of the u₀ error are each below the baseline's. The u₀ error
-over its Cramér–Rao bound is reported but not asserted: the bound is that of white
-noise, and the 14 Hz oscillation is not in the model, so no factor of the bound is
-promised (docs: Recordings, "Limits").
+over its Cramér–Rao bound is reported but not asserted: the bound takes the 14 Hz
+oscillation as white vibration, so no factor of the bound is promised (docs:
+Recordings, "Limits").
 """
 
 from __future__ import annotations
@@ -69,6 +71,8 @@ from _results_page import code, cpu_model, table, write_page  # noqa: E402
 R = 0.475
 SQUARE = [[-4.5, -4.5], [4.5, -4.5], [4.5, 4.5], [-4.5, 4.5]]
 MASS, MU, MU_C = 837.4, 0.25, 0.15
+#: The force oscillation of the recordings: (relative amplitude, Hz).
+OSCILLATION = (0.2, 14.0)
 
 
 def trial(seed: int, tmp: Path):
@@ -90,7 +94,7 @@ def trial(seed: int, tmp: Path):
     bias = rng.uniform(-1.0, 1.0, 2) * 1.0e5
     mit, truth = pushjax.synthetic_mitpush(
         system, push, x0, 0.8, key=jax.random.PRNGKey(seed), force_bias=bias,
-        force_noise=noise, oscillation=(0.2, 14.0), clock_offsets=(0.003, -0.002),
+        force_noise=noise, oscillation=OSCILLATION, clock_offsets=(0.003, -0.002),
         dropouts=[(0.3, 0.2)], pose_noise=(0.05, 0.002), tip_noise=0.005,
     )  # fmt: skip
     path = tmp / f"push{seed}.json"
@@ -109,7 +113,8 @@ def trial(seed: int, tmp: Path):
         system, problem.estimator.push, measurement="force", contact="coulomb",
         forward=problem.estimator.forward, fit=("support_mu", "force_offset"),
         force_sensor=pushjax.ForceSensor(offset=bias),
-        force_noise=noise, sample_rate=problem.estimator.sample_rate,
+        force_noise=noise, force_vibration=OSCILLATION[0] / math.sqrt(2.0),
+        sample_rate=problem.estimator.sample_rate,
         offset_prior=None if problem.estimator.offset_prior is None else np.asarray(
             problem.estimator.offset_prior),
     )  # fmt: skip
@@ -242,6 +247,7 @@ def main(argv=None) -> int:
             "seed": k,
             "u0_true_cm": r[3],
             "u0_hat_cm": float(r[1].params["u0"][0]),
+            "status": list(r[1].status),
             "u0_crlb_cm": r[2],
             "final_position_error_cm": r[0]["final_position_error_cm"],
             "final_position_crlb_cm": r[5],

@@ -29,6 +29,7 @@ from pushjax._cli._estimate import PAD
 from pushjax._estimators._mle import MLEEstimator
 from pushjax._estimators._mle._model import _robust
 from pushjax._estimators._mle._parameters import _rest_state
+from pushjax._experiments._recording_checks import MISMATCH_TAU
 from pushjax._experiments._recorded_push import (
     fit_recording,
     mitpush_recording,
@@ -192,6 +193,12 @@ POSE_NOISE = (0.05, 0.002)
 POSITION_TOL, YAW_TOL_DEG = 0.5, 3.0
 
 
+def _seen(tau):
+    """The samples (times from the push's start, s) away from `_synthetic`'s motion
+    capture dropout [0.3, 0.5) s, by 0.01 s (2.5 samples) each side."""
+    return (tau < 0.3 - 0.01) | (tau > 0.5 + 0.01)
+
+
 def test_known_edge_outputs_and_scores(mit, known_edge):
     tmp, scenario, path, truth = mit
     code, out, printed, compiled = known_edge
@@ -203,18 +210,18 @@ def test_known_edge_outputs_and_scores(mit, known_edge):
                 "samples_used", "status", "score"):  # fmt: skip
         assert key in result
     assert result["edge"] == 0 and result["edge_probabilities"] is None
-    # Not `ok`, and rightly so. The Laplace covariance is near-singular along a joint
-    # direction of s0 and u0 (their standard errors come out at about 9 cm and 80 cm;
-    # central differences of the residuals give the same Jacobian to 1e-6), so u0 is
-    # not identified by the local information, whatever its actual error (0.8 cm
-    # here): `not_identified`, naming u0 and s0. And the residuals are correlated over
-    # the push (τ ≈ 20 > 4): the model starts the object at rest relative to the finger
-    # at 10% of the finger's speed, while the simulation has let it slide from 5%, and
-    # the 3 ms and -2 ms clock offsets are not modelled: `model_mismatch`.
-    assert result["status"] == ["not_identified", "model_mismatch"], result["status"]
-    messages = result["status_messages"]
-    assert len(messages) == 2 and "u0: standard error" in messages[0], messages
-    assert "long-run variance ratio" in messages[1], messages
+    # `ok`: the recording is pushjax's own model with what the fit models (bias, white
+    # noise, the 14 Hz vibration along the force, `force_vibration`) and two things it
+    # does not (the 3 ms and -2 ms clock offsets; the start at rest at 10% of the
+    # finger's speed where the simulation lets the object go from 5%), which leave the
+    # residuals nearly white (τ = 0.33 measured, against the threshold 4) and u0 well
+    # identified (standard error 0.02 cm on a 9 cm edge).
+    assert result["status"] == ["ok"], (result["status"], result["status_messages"])
+    assert result["status_messages"] == []
+    # The vibration: the file's ±20% sine has a relative standard deviation of
+    # 0.2/√2 = 0.141 along the force; κ is its estimate from ~250 readings of the
+    # resampled force (the grid step is 0.005), within a quarter of it.
+    assert abs(result["force_vibration"] - 0.2 / math.sqrt(2)) < 0.25 * 0.2 / math.sqrt(2)
     rows = np.genfromtxt(out / "trajectory.csv", delimiter=",", names=True)
     assert rows.dtype.names == pushjax._cli._estimate.TRAJECTORY_CSV_COLUMNS
     t_end = result["final_time"]
@@ -233,7 +240,7 @@ def test_known_edge_outputs_and_scores(mit, known_edge):
     # ones divided by the correlation's inflation, sqrt τ; the bias's from the still
     # samples' mean, ~5000 / √50 ≈ 700 dyn).
     inflation = result["stderr_inflation"]
-    assert inflation == pytest.approx(math.sqrt(result["residual_tau"]), rel=1e-12)
+    assert inflation == pytest.approx(math.sqrt(max(1.0, result["residual_tau"])), rel=1e-12)
     for name, true in (("mu", MU), ("bias_x", BIAS[0]), ("bias_y", BIAS[1])):
         value = result["params"][name]["value"]
         se = result["params"][name]["stderr"] / inflation
@@ -245,17 +252,22 @@ def test_known_edge_outputs_and_scores(mit, known_edge):
     score = result["score"]
     u_first = np.interp(rows["t"][0] - truth.t0_unix, np.asarray(truth.trajectory.t),
                         np.asarray(truth.trajectory.u))  # fmt: skip
-    assert abs(score["true_u0_cm"] - u_first) < 5 * (POSE_NOISE[0] + 9 * POSE_NOISE[1])
+    sigma_u = POSE_NOISE[0] + 9 * POSE_NOISE[1]
+    assert abs(score["true_u0_cm"] - u_first) < 5 * sigma_u
     assert score["true_edge"] == 0 and score["edge_correct"]
-    assert abs(score["u0_error_cm"] - abs(result["u0"] - score["true_u0_cm"])) < 1e-12
+    # The score compares the fit's contact at its first true sample (u0 when that is
+    # the window's first) with the contact of the motion capture there.
+    first = int(np.flatnonzero(seen := _seen(rows["t"] - truth.t0_unix))[0])
+    assert abs(score["u0_error_cm"] - abs(rows["u"][first] - score["true_u0_cm"])) < 1e-9
+    # The fit's u0 against the simulation's contact at the window's start, in K_SE of
+    # its standard error.
+    assert abs(result["u0"] - u_first) < K_SE * result["u0_stderr"], (result["u0"], u_first)
     # The score block (against the noisy motion capture ε) agrees with the simulation's
     # errors d: |‖d + ε‖ - ‖d‖| <= ‖ε‖ (triangle inequality), and the RMS over samples
     # likewise within rms ε (Minkowski). Isotropic 2D noise of σ = 0.05 cm: ‖ε‖ > 5σ
     # has odds e^{-12.5}; rms ε over the ~125 samples is σ√2 (1 ± 0.1), below 2σ√2.
     # The yaw: σ = 0.002 rad = 0.115°, rms below 2σ. (Resampling on the tip clock
     # interpolates the noise, which only lowers its spread.)
-    tau = rows["t"] - truth.t0_unix
-    seen = (tau < 0.3 - 0.01) | (tau > 0.5 + 0.01)  # away from the dropout [0.3, 0.5) s
     sigma_p, sigma_deg = POSE_NOISE[0], math.degrees(POSE_NOISE[1])
     assert abs(score["final_position_error_cm"] - dp[-1]) < 5 * sigma_p
     assert abs(score["final_yaw_error_deg"] - dth[-1]) < 5 * sigma_deg
@@ -499,7 +511,13 @@ def test_pushjax_csv_recording(independent, known_edge, mit):
     assert code == 0
     assert not _fit_programs(compiled), compiled
     result = json.loads((out / "independent" / "estimate.json").read_text())
-    assert "score" not in result and result["status"] == ["ok"]
+    assert "score" not in result
+    # `model_mismatch`, rightly: the reference carries a support pressure on the
+    # vertices (β = 0.3) that the fit leaves out (its default `fit`), a trend of the
+    # force's direction through the push that the noise model cannot explain (τ = 4.9
+    # measured, threshold 4). The bounds below hold with the inflated standard errors.
+    assert result["status"] == ["model_mismatch"], result["status_messages"]
+    assert result["residual_tau"] > MISMATCH_TAU
     rows = np.genfromtxt(out / "independent" / "trajectory.csv", delimiter=",", names=True)
     # The rows' samples of the CSV (`rows["t"]` is its clock, t).
     k = np.searchsorted(t, rows["t"] - 1e-9)

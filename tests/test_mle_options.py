@@ -1,5 +1,6 @@
 """The maximum-likelihood estimator's options for real recordings: Coulomb contact,
-robust losses, a measurement of the force offsets, and unit-free singularity tests.
+robust losses, a measurement of the force offsets, the vibration noise model, and
+unit-free singularity tests.
 Construction-time checks and closed forms, and one small fit (the support-pressure
 share from exact force readings: one simulation and one `mle_fit` compiled); the
 other fits, on recordings, run in test_estimate.py."""
@@ -12,7 +13,8 @@ import pytest
 
 import pushjax
 from pushjax._estimators._mle._fit import _covariance, _starts, _status
-from pushjax._estimators._mle._model import _project
+from pushjax._estimators._mle._model import _project, _vibrating
+from pushjax._experiments._recorded_push import noise_and_vibration
 
 SQUARE = [[-4.5, -4.5], [4.5, -4.5], [4.5, 4.5], [-4.5, 4.5]]
 
@@ -56,6 +58,10 @@ def test_contact_defaults_to_coulomb_for_finite_friction():
         (_system(0.2), dict(s0_bounds=(0.3, 0.3)), "mle.s0_bounds: must be"),
         (_system(0.2), dict(s0_bounds=(0.0, math.inf)), "mle.s0_bounds: must be"),
         (_system(0.2), dict(s0_bounds=[1.0]), "mle.s0_bounds: must be"),
+        (_system(0.2), dict(force_vibration=0.2), "mle.force_vibration: needs force readings"),
+        (_system(0.2), dict(measurement="force", force_vibration=-0.1), "must be a finite"),
+        (_system(0.2), dict(measurement="force", force_vibration=math.nan), "must be a finite"),
+        (_system(0.2), dict(measurement="force", force_vibration=[0.1, 0.2]), "must be a finite"),
     ],
 )
 def test_bad_options_are_named(system, options, expected):
@@ -164,3 +170,92 @@ def test_support_pressure_is_recovered_from_exact_force_readings():
     theta = np.asarray(fit.theta)
     np.testing.assert_allclose(theta, [float(x0[0]), 2.0, 0.5], atol=1e-6)
     assert int(fit.status) == 0 and np.all(np.isfinite(np.asarray(fit.theta_std)))
+
+
+def _vibration_nll(error, force, sigma, kappa):
+    """-2 log-likelihood (less its constant) of force errors under the covariance
+    Σ = σ² I + κ² g gᵀ of `MLEEstimator(force_vibration=κ)`, by NumPy's linear
+    algebra: Σ eᵀ Σ⁻¹ e + log det(Σ / σ²)."""
+    total = 0.0
+    for e, g in zip(error, force, strict=True):
+        cov = sigma**2 * np.eye(2) + kappa**2 * np.outer(g, g)
+        total += e @ np.linalg.solve(cov, e) + np.linalg.slogdet(cov / sigma**2)[1]
+    return total
+
+
+def _vibration_terms(error, force, sigma, kappa, offset=(0.0, 0.0)):
+    est = type("Est", (), {"force_noise": jnp.asarray(sigma), "force_vibration": kappa})
+    sensor = pushjax.ForceSensor(offset=offset)
+    predicted = jnp.asarray(force) + jnp.asarray(offset)
+    return _vibrating(est, sensor, predicted, jnp.asarray(error))
+
+
+def test_vibration_residuals_are_the_gaussian_likelihood_of_their_covariance():
+    """The whitened residuals and scale terms of the vibration model sum to the
+    Gaussian likelihood of Σ = σ² I + κ² g gᵀ, computed independently; κ = 0 and a
+    zero force give the isotropic residuals e/σ exactly."""
+    rng = np.random.default_rng(3)
+    force = rng.normal(0.0, 3e5, (40, 2))
+    force[5] = 0.0  # no predicted force: isotropic
+    error = rng.normal(0.0, 2e4, (40, 2))
+    sigma, kappa, offset = 1.5e4, 0.4, (3e4, -2e4)
+    whitened, scale = _vibration_terms(error, force, sigma, jnp.asarray(kappa), offset)
+    total = float(jnp.sum(whitened**2) + jnp.sum(scale**2))
+    assert total == pytest.approx(_vibration_nll(error, force, sigma, kappa), rel=1e-12)
+    np.testing.assert_allclose(whitened[5], error[5] / sigma, rtol=0, atol=1e-15)
+    assert float(scale[5]) == 0.0
+    # The part across the force is whitened by σ alone, whatever κ.
+    d = force[0] / np.linalg.norm(force[0])
+    across = (error[0, 1] * d[0] - error[0, 0] * d[1]) / sigma
+    assert float(whitened[0, 1]) == pytest.approx(across, rel=1e-12)
+    iso, scale0 = _vibration_terms(error, force, sigma, jnp.asarray(0.0))
+    np.testing.assert_allclose(np.sum(np.asarray(iso) ** 2, 1), np.sum((error / sigma) ** 2, 1),
+                               rtol=1e-12)  # fmt: skip
+    assert not np.any(np.asarray(scale0))
+
+
+@pytest.mark.parametrize("kappa, force", [(0.0, (2e5, 1e5)), (0.3, (0.0, 0.0)), (0.3, (2e5, 1e5))])
+def test_vibration_cost_has_finite_gradients_at_its_edges(kappa, force):
+    """The cost's gradient in the force and κ is finite at κ = 0 and at a zero force
+    (the double-`where`), and away from them matches central differences."""
+    import jax
+
+    error = jnp.asarray([[1.2e4, -0.7e4]])
+
+    def cost(g, k):
+        w, scale = _vibration_terms(error, g[None], 1e4, k)
+        return jnp.sum(w**2) + jnp.sum(scale**2)
+
+    g = jnp.asarray(force, float)
+    dg, dk = jax.grad(cost, argnums=(0, 1))(g, jnp.asarray(kappa))
+    assert np.all(np.isfinite(dg)) and np.isfinite(dk)
+    if kappa > 0 and np.any(np.asarray(force)):
+        h = 1e-6 * float(jnp.linalg.norm(g))
+        fd = [(cost(g.at[i].add(h), kappa) - cost(g.at[i].add(-h), kappa)) / (2 * h) for i in (0, 1)]
+        np.testing.assert_allclose(dg, fd, rtol=1e-6)
+        hk = 1e-6
+        fdk = (cost(g, kappa + hk) - cost(g, kappa - hk)) / (2 * hk)
+        assert float(dk) == pytest.approx(float(fdk), rel=1e-6)
+
+
+def test_noise_and_vibration_recover_sigma_and_kappa():
+    """σ_f from the parts across the force and κ by maximum likelihood along it, on
+    errors drawn from the model (M = 4000). Their sampling errors: the MAD's relative
+    standard error is 1.17/√M ≈ 0.018 (its asymptotic variance 1.36 σ²/M), κ's
+    1/√(2M) · (1 + σ²/(κ²g²)) ≈ 0.012 relative (the Fisher information 2/κ² per
+    reading when κg ≫ σ); 5 of them bound each."""
+    rng = np.random.default_rng(7)
+    M, sigma, kappa = 4000, 1.5e4, 0.45
+    angle = rng.uniform(-np.pi, np.pi, M)
+    g = rng.uniform(1e5, 3e5, M)[:, None] * np.stack([np.cos(angle), np.sin(angle)], 1)
+    d = g / np.linalg.norm(g, axis=1, keepdims=True)
+    along = rng.normal(0.0, 1.0, M) * np.sqrt(sigma**2 + kappa**2 * np.sum(g * g, 1))
+    across = rng.normal(0.0, sigma, M)
+    error = along[:, None] * d + across[:, None] * np.stack([-d[:, 1], d[:, 0]], 1)
+    s_hat, k_hat = noise_and_vibration(error, g)
+    assert abs(s_hat / sigma - 1) < 5 * 0.018, s_hat
+    assert abs(k_hat / kappa - 1) < 5 * 0.012 + 0.005 / kappa, k_hat  # the grid's step
+    # Without vibration κ comes out at (nearly) zero: κ̂² has a sampling error of about
+    # √2 σ²/(g²√M) ≤ 5e-4 (g ≥ 1e5), so 5 of them keep κ̂ ≤ 0.05.
+    s0, k0 = noise_and_vibration(rng.normal(0.0, sigma, (M, 2)), g)
+    assert abs(s0 / sigma - 1) < 5 * 0.018 and k0 <= 0.05, (s0, k0)

@@ -17,6 +17,7 @@ from pushjax._experiments._recording_checks import (
     contact_left,
     long_run_variance_ratio,
     on_edge_end,
+    refined_alternatives,
     unidentified_parameters,
 )
 
@@ -149,6 +150,35 @@ def test_ambiguous_minima():
     # Rows of s₀ shifts: the best over the rows counts.
     rows = np.stack([far, cost])
     assert len(ambiguous_minima(rows, u, best_u, best_cost, cell)) == 1
+
+
+def test_ambiguous_differences_count_for_less_when_the_residuals_are_correlated():
+    """Δχ² ≈ 16 is decisive for white residuals, not for residuals of τ = 4 (the
+    effective count of independent readings a quarter of theirs: 16/4 = 4 < 9)."""
+    cell = 9.0 / 12
+    u = -4.5 + cell * (np.arange(12) + 0.5)
+    cost = 100.0 + 50.0 * np.minimum((u + 2.2) ** 2, (u - 2.5) ** 2 + 0.3)
+    second = float(cost[np.argmin(np.abs(u - 2.5))]) - 100.0
+    assert 9 < second < 4 * 9
+    assert ambiguous_minima(cost[None], u, -2.2, 100.0, cell) == []
+    assert len(ambiguous_minima(cost[None], u, -2.2, 100.0, cell, tau=4.0)) == 1
+
+
+def test_refined_alternatives():
+    """A fit's refined starts: an end in another basin within `AMBIGUITY_CHI2` is an
+    alternative (the lowest of those within two cells of each other, once), an end in
+    the estimate's own basin or a failed one (inf) is not, and τ scales the test."""
+    cell = 0.75
+    best_u, best_cost = -1.0, 200.0
+    ends = np.array([-1.0, -0.9, 1.5, 1.6, 3.5, 0.2])
+    costs = np.array([200.0, 200.5, 205.0, 204.0, 230.0, np.inf])
+    found = refined_alternatives(ends, costs, best_u, best_cost, cell)
+    assert found == [(1.6, 4.0)]
+    assert refined_alternatives(ends, costs, best_u, best_cost, cell, tau=4.0) == [
+        (1.6, 4.0),
+        (3.5, 30.0),
+    ]
+    assert refined_alternatives(ends[:2], costs[:2], best_u, best_cost, cell) == []
 
 
 def test_u0_a_few_micrometres_from_the_end_is_on_the_bound():

@@ -307,6 +307,7 @@ class _Estimate:
         self.velocity = np.zeros((k, 2))
         self.final_pose = self.pose[-1]
         self.loss, self.samples_used, self.force_noise = 1.0, k, 5000.0
+        self.force_vibration = 0.2
         self.status = status
         self.status_messages = () if messages is None else messages
         self.stderr_inflation, self.residual_tau, self.alternatives = 1.0, 0.5, ()

@@ -69,6 +69,7 @@ def estimate_summary(estimate, score=None, file=None, repairs=None) -> dict:
         "loss": float(estimate.loss),
         "samples_used": estimate.samples_used,
         "force_noise": estimate.force_noise,
+        "force_vibration": estimate.force_vibration,
         "status": list(estimate.status),
         "window": {"t_start": float(estimate.t[0]), "t_end": float(estimate.t[-1])},
     }

@@ -38,9 +38,14 @@ object (`PushRecording`; pushjax's CSV or an MIT Push file, converted by the CLI
    the unknowns $s_0$, $u_0$ and `fit` (e.g. μ, μ_c, the pressure share, the bias),
    on the known edge (`mle_fit`) or every pushable edge (the bank of `mle_edge_bank`,
    with their posterior probabilities, made of one `mle_fit` per edge in turn: the
-   known-edge fit's compiled program serves every edge). The force noise is then
-   re-estimated from the residuals (1.4826 × their median absolute deviation) and the
-   fit repeated once with it, so that the standard errors use the noise of the data.
+   known-edge fit's compiled program serves every edge). The readings' noise model
+   has vibration (`MLEEstimator(force_vibration=κ)`, first guess `VIBRATION_GUESS`):
+   white noise σ_f across the predicted force, √(σ_f² + κ²|f|²) along it, for a
+   force that swings in size while its direction, which tells where the contact is,
+   holds. σ_f and κ are then re-estimated from the residuals (`noise_and_vibration`)
+   and the fit repeated once with them, so that the standard errors use the noise of
+   the data (`vibration=None`: isotropic noise, σ_f = 1.4826 × the median absolute
+   deviation of all residuals).
 5. **The answer.** The world pose (centroid and rotation of the scenario's vertices),
    the contact state and the centroid velocity along the window, with standard
    errors (delta method on the Laplace covariance).
@@ -52,8 +57,9 @@ object (`PushRecording`; pushjax's CSV or an MIT Push file, converted by the CLI
 **Scoring** (`score_estimate`). Where the recording has the object's true pose, the
 errors are taken at the samples of the window where it is valid: the final position
 and yaw error (at the last such sample), the RMS pose error over time and the error of
-$u_0$ (the true $u_0$ from the true pose at the first such sample: the distance along
-the contact edge from its foot to the finger). The baseline "the object does not move"
+$u_0$ (the true contact from the true pose at the first such sample, the distance
+along the contact edge from its foot to the finger, against the estimate's contact at
+that sample: $\hat u_0$ when the truth starts with the window). The baseline "the object does not move"
 keeps the first true pose of the window and guesses $u_0$ at the middle of the edge.
 """
 
@@ -95,6 +101,7 @@ from ._recording_checks import (
     contact_left,
     long_run_variance_ratio,
     on_edge_end,
+    refined_alternatives,
     unidentified_parameters,
 )
 
@@ -138,6 +145,12 @@ _REPORT_NAMES = {
     "force_gain_0": "gain_x",
     "force_gain_1": "gain_y",
 }
+#: The first guess of the readings' vibration κ (`MLEEstimator.force_vibration`: the
+#: relative standard deviation of the force along itself); the noise refit estimates it
+#: from the residuals (`noise_and_vibration`).
+VIBRATION_GUESS = 0.25
+#: The values of κ that `noise_and_vibration` compares.
+VIBRATION_GRID = np.linspace(0.0, 2.0, 401)
 #: Fewest samples in the model's window.
 MIN_WINDOW = 20
 #: The noise guess (dyn) when the recording has no still samples before the push.
@@ -206,8 +219,9 @@ class PushEstimate:
     - `force`, `predicted_force`: `(K, 2)` measured and fitted world force on the
       finger (bias removed), dyn; `force_valid` `(K,)`.
     - `loss`: the minimised cost (the robust χ² of the whitened residuals);
-      `samples_used`; `force_noise` (dyn); `window`: the first and last sample index
-      used.
+      `samples_used`; `force_noise` (dyn) and `force_vibration` (κ, None without
+      the vibration model): the noise model's values after the refit (`fit_recording`);
+      `window`: the first and last sample index used.
     - `status`: labels, `("ok",)` or the flags of `pushjax._experiments._recording_checks`
       (`not_identified`, `model_mismatch`, `short_window`, `left_contact`,
       `ambiguous`) and of `MLEStatus` (`at_bound`, `ill_conditioned`, `failed`);
@@ -245,6 +259,7 @@ class PushEstimate:
     stderr_inflation: float = 1.0
     residual_tau: float = 1.0
     alternatives: tuple = ()
+    force_vibration: float | None = None
 
     @property
     def u0(self) -> tuple[float, float]:
@@ -511,6 +526,7 @@ def estimate_recording(
     starts: int = 12,
     refit_noise: bool = True,
     forward: str = "grid",
+    vibration: float | None = VIBRATION_GUESS,
 ) -> PushEstimate:
     """The maximum-likelihood pose and motion of one recorded push (module docs).
 
@@ -533,6 +549,8 @@ def estimate_recording(
       of different lengths share one compiled fit; default the window's own length.
     - `starts`: the restart grid of u₀ (`MLEEstimator.starts`).
     - `refit_noise`: re-estimate the force noise from the residuals and fit again.
+    - `vibration`: the first guess of the readings' vibration κ (module docs, step 4;
+      default `VIBRATION_GUESS`), or None for isotropic force noise.
     - `forward`: the forward model of Coulomb contact (`MLEEstimator.forward`): `"grid"`
       (default: `pushjax.simulate_grid`, whose program compiles about 5 times faster,
       with forces within ~1 % of the readings' noise of `pushjax.simulate`'s) or
@@ -554,6 +572,7 @@ def estimate_recording(
         num_samples=num_samples,
         starts=starts,
         forward=forward,
+        vibration=vibration,
     )
     return fit_recording(problem, refit_noise=refit_noise)
 
@@ -588,12 +607,13 @@ def prepare_recording(
     num_samples: int | None = None,
     starts: int = 12,
     forward: str = "grid",
+    vibration: float | None = VIBRATION_GUESS,
 ) -> RecordingProblem:
     """Steps 1–3 of the module docs: the push, the window, the guesses and the data.
 
     **Arguments:** `system`, `recording`, `edge`, `fit`, `loss`, `contact`,
-    `start_fraction`, `end_fraction`, `force_threshold`, `num_samples`, `starts` and
-    `forward`, as for `estimate_recording`. **Returns** a `RecordingProblem`. Raises
+    `start_fraction`, `end_fraction`, `force_threshold`, `num_samples`, `starts`,
+    `forward` and `vibration`, as for `estimate_recording`. **Returns** a `RecordingProblem`. Raises
     `pushjax.RecordingError` (one line) when the finger never pushes or never touches
     the object.
     """
@@ -692,6 +712,7 @@ def prepare_recording(
         fit=names,
         force_sensor=sensor0,
         force_noise=noise0,
+        force_vibration=vibration,
         # Rounded to 1e-9 Hz: the rate is static in the compiled fit, and grids of one
         # rate (`grid_rate`) give 1/h that differ in the last bits from file to file.
         sample_rate=float(np.round(1.0 / h, 9)),
@@ -719,8 +740,8 @@ def fit_recording(problem: RecordingProblem, *, refit_noise: bool = True) -> Pus
     """Steps 4–5 of the module docs: the fit, and its repeat with the residuals' noise.
 
     **Arguments:** `problem` (a `RecordingProblem` from `prepare_recording`) and
-    `refit_noise` (re-estimate the force noise from the residuals and fit again,
-    default True). **Returns** a `PushEstimate`.
+    `refit_noise` (re-estimate the force noise, and the vibration where the
+    estimator models it, from the residuals and fit again, default True). **Returns** a `PushEstimate`.
     """
     est, data, bank = problem.estimator, problem.data, problem.bank
     i_s, i_e = problem.window
@@ -739,12 +760,18 @@ def fit_recording(problem: RecordingProblem, *, refit_noise: bool = True) -> Pus
     bank_result, best = run(est)
     noise = noise0
     if refit_noise:
-        residual = _raw_residuals(est, data, best.theta, K, valid, bank_result)
-        mad = 1.4826 * float(np.median(np.abs(residual - np.median(residual))))
-        if np.isfinite(mad) and mad > 0:
-            noise = mad
+        residual, force = _raw_residuals(est, data, best.theta, K, valid, bank_result)
+        if est.force_vibration is None:
+            noise, kappa = _mad(residual.reshape(-1)), None
+        else:
+            noise, kappa = noise_and_vibration(residual, force)
+        if np.isfinite(noise) and noise > 0:
             est = eqx.tree_at(lambda x: x.force_noise, est, jnp.asarray(noise))
+            if kappa is not None:
+                est = eqx.tree_at(lambda x: x.force_vibration, est, jnp.asarray(kappa))
             bank_result, best = run(est)
+        else:
+            noise = noise0
     estimate = _estimate(
         est, data, bank_result, best, problem.recording, problem.push, i_s, i_e, noise
     )
@@ -778,10 +805,55 @@ def _with_edge(est: MLEEstimator, bank_result) -> MLEEstimator:
     return eqx.tree_at(lambda x: x.system.edge, est, bank_result.best)
 
 
-def _raw_residuals(est, data, theta, K, valid, bank_result) -> np.ndarray:
+def _raw_residuals(est, data, theta, K, valid, bank_result):
+    """The raw readings' errors `(M, 2)` at θ (model less reading, valid samples of the
+    window) and the predicted force `(M, 2)` in the readings' frame (the fitted offset
+    removed)."""
     est = _with_edge(est, bank_result)
     predicted = np.asarray(_predict(est, data, theta)["raw"])[:K]
-    return (predicted - np.asarray(data.raw)[:K])[valid].reshape(-1)
+    offset = np.asarray(_fitted_sensor(est, theta).offset)
+    error = (predicted - np.asarray(data.raw)[:K])[valid]
+    return error, (predicted - offset)[valid]
+
+
+def along_across(error: np.ndarray, force: np.ndarray) -> np.ndarray:
+    """The parts `(M, 2)` of errors `(M, 2)` along and across the forces `force`
+    `(M, 2)` (counter-clockwise; a zero force leaves the error as it is)."""
+    g2 = np.sum(force * force, axis=1)
+    norm = np.sqrt(np.where(g2 > 0, g2, 1.0))
+    d = np.where((g2 > 0)[:, None], force / norm[:, None], [1.0, 0.0])
+    along = np.sum(error * d, axis=1)
+    across = error[:, 1] * d[:, 0] - error[:, 0] * d[:, 1]
+    return np.stack([along, across], axis=1)
+
+
+def _mad(x: np.ndarray) -> float:
+    """1.4826 × the median absolute deviation: σ of Gaussian samples, robustly."""
+    return 1.4826 * float(np.median(np.abs(x - np.median(x))))
+
+
+def noise_and_vibration(error: np.ndarray, force: np.ndarray) -> tuple[float, float]:
+    r"""The force noise σ_f (dyn) and the vibration κ of the readings' errors.
+
+    **Arguments:** `error` `(M, 2)` the readings' errors and `force` `(M, 2)` the
+    predicted force (both in the readings' frame, dyn). **Returns** `(σ_f, κ)`.
+
+    The model of `MLEEstimator(force_vibration=κ)`: across the predicted force the
+    error is the noise alone, so σ_f is 1.4826 × the median absolute deviation of the
+    part across (robust to the model's own misses); along it the variance is
+    $\sigma_f^2 + \kappa^2\lVert g\rVert^2$, and κ maximises the Gaussian
+    likelihood of the parts along over `VIBRATION_GRID` (a grid of 0 to 2 in steps of
+    0.005: a reading scaled by (1 ± 2) is not a force sensor's).
+    """
+    g2 = np.sum(force * force, axis=1)
+    along, across = along_across(error, force).T
+    use = g2 > 0
+    sigma = _mad(across[use]) if use.sum() >= 2 else _mad(error.reshape(-1))
+    if not (np.isfinite(sigma) and sigma > 0) or use.sum() < 2:
+        return sigma, 0.0
+    var = sigma**2 + VIBRATION_GRID[:, None] ** 2 * g2[use][None, :]
+    nll = np.sum(along[use][None, :] ** 2 / var + np.log(var), axis=1)
+    return sigma, float(VIBRATION_GRID[int(np.argmin(nll))])
 
 
 def _estimate(est, data, bank_result, best, recording, push, i_s, i_e, noise) -> PushEstimate:
@@ -839,6 +911,7 @@ def _estimate(est, data, bank_result, best, recording, push, i_s, i_e, noise) ->
         loss=float(best.cost),
         samples_used=int(np.sum(np.asarray(data.raw_valid)[:K])),
         force_noise=float(noise),
+        force_vibration=None if est.force_vibration is None else float(est.force_vibration),
         status=(),  # `_checked` gives the status
         window=(int(i_s), int(i_e)),
         system=fitted,
@@ -853,7 +926,7 @@ def _checked(estimate: PushEstimate, est, data, best, problem) -> PushEstimate:
     K = i_e - i_s + 1
     valid = np.asarray(data.raw_valid)[:K]
     period = float(np.asarray(data.times)[1] - np.asarray(data.times)[0])
-    residual = estimate.predicted_force - estimate.force
+    residual = along_across(estimate.predicted_force - estimate.force, estimate.predicted_force)
     tau = long_run_variance_ratio(residual, valid, period)
     inflation = math.sqrt(max(1.0, tau))
     params = {k: (v, se * inflation) for k, (v, se) in estimate.params.items()}
@@ -910,7 +983,13 @@ def _checked(estimate: PushEstimate, est, data, best, problem) -> PushEstimate:
     lo = float(est.system.u_lo)
     cell = length / starts
     u_grid = lo + cell * (np.arange(starts) + 0.5)
-    alternatives = ambiguous_minima(rows, u_grid, params["u0"][0], float(best.cost), cell)
+    u_best, cost = params["u0"][0], float(best.cost)
+    alternatives = refined_alternatives(
+        np.asarray(best.refined_theta)[:, 1], np.asarray(best.refined_cost), u_best, cost, cell, tau
+    )
+    for u, delta in ambiguous_minima(rows, u_grid, u_best, cost, cell, tau):
+        if all(abs(u - v) > 2 * cell for v, _ in alternatives):
+            alternatives.append((u, delta))
     if alternatives:
         labels.append("ambiguous")
         messages.append(
@@ -990,7 +1069,9 @@ def score_estimate(estimate: PushEstimate, recording: PushRecording, system: Pus
         }
 
     still = np.broadcast_to(truth[first], truth.shape)
-    u0_hat = estimate.params["u0"][0]
+    # The estimate's contact at that sample (u₀ itself when the truth starts with the
+    # window; the contact slides along the edge in between otherwise).
+    u0_hat = float(estimate.states[first, 1])
     # On a wrong edge, u0 has no error to speak of.
     out = errors(estimate.pose, u0_hat if estimate.edge == edge else None)
     out.update(

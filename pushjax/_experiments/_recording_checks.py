@@ -34,11 +34,15 @@ threshold:
   ends: the contact reaches an end of the edge, or the model's normal force falls to
   `SEPARATION_FRACTION` (2 %) of its median (the finger separates), before the last
   sample.
-- **`ambiguous`**: the restart grid holds another local minimum of the cost, away from
-  the estimate's u₀ by more than two grid cells, whose (unrefined, so an upper bound)
-  cost is within `AMBIGUITY_CHI2` (9, three standard deviations) of the estimate's:
-  the data cannot tell the two contacts apart, and both are reported
-  (`PushEstimate.alternatives`).
+- **`ambiguous`**: another local minimum of the cost, away from the estimate's u₀ by
+  more than two cells of the restart grid, has a cost within `AMBIGUITY_CHI2` (9,
+  three standard deviations) of the estimate's, after dividing the difference by
+  max(1, τ) (a likelihood ratio of correlated residuals counts for less): the data
+  cannot tell the two contacts apart, and both are reported
+  (`PushEstimate.alternatives`). The minima are the fit's refined starts
+  (`MLEFit.refined_theta`, `refined_cost`: `refined_alternatives`) and the restart
+  grid's own local minima (unrefined, so their costs are upper bounds:
+  `ambiguous_minima`).
 - `at_bound`, `ill_conditioned` and `failed` are `MLEStatus`'s own flags.
 
 `ok` means that none of these fired.
@@ -58,6 +62,7 @@ __all__ = [
     "SHORT_FRACTION",
     "ambiguous_minima",
     "contact_left",
+    "refined_alternatives",
     "long_run_variance_ratio",
     "on_edge_end",
     "unidentified_parameters",
@@ -184,14 +189,36 @@ def contact_left(u, u_lo, u_hi, normal_force) -> str | None:
     return None
 
 
-def ambiguous_minima(start_cost, u_grid, best_u, best_cost, cell) -> list[tuple[float, float]]:
+def refined_alternatives(u_ends, costs, best_u, best_cost, cell, tau=1.0):
+    """Other contacts the data cannot rule out among a fit's refined starts: `(u₀,
+    Δχ²)` of the ends `u_ends` `(R,)` (cm) with finite `costs` `(R,)` more than two grid
+    cells (`cell`, cm) from `best_u` and from each other, whose cost difference to
+    `best_cost`, divided by max(1, `tau`), is below `AMBIGUITY_CHI2` (the lowest of
+    each group of ends within two cells)."""
+    found = []
+    order = np.argsort(np.asarray(costs, float))
+    for i in order:
+        u, cost = float(u_ends[i]), float(costs[i])
+        if not np.isfinite(cost) or abs(u - best_u) <= 2 * cell + 1e-12:
+            continue
+        if any(abs(u - v) <= 2 * cell + 1e-12 for v, _ in found):
+            continue
+        delta = cost - best_cost
+        if delta / max(1.0, tau) < AMBIGUITY_CHI2:
+            found.append((u, float(delta)))
+    return found
+
+
+def ambiguous_minima(
+    start_cost, u_grid, best_u, best_cost, cell, tau=1.0
+) -> list[tuple[float, float]]:
     """Other contacts the data cannot rule out: `(u₀, Δχ²)` of the restart grid's local
-    minima more than two grid cells from `best_u` with cost below
-    `best_cost + AMBIGUITY_CHI2`.
+    minima more than two grid cells from `best_u` whose cost difference to `best_cost`,
+    divided by max(1, `tau`), is below `AMBIGUITY_CHI2`.
 
     **Arguments:** `start_cost` `(S, n)` the grid's costs (a row per shift of s₀),
     `u_grid` `(n,)` its u₀, `best_u` and `best_cost` the estimate's, `cell` the
-    grid's spacing (cm).
+    grid's spacing (cm), `tau` the residuals' long-run variance ratio.
     """
     costs = np.asarray(start_cost, float)
     u_grid = np.asarray(u_grid, float)
@@ -207,6 +234,6 @@ def ambiguous_minima(start_cost, u_grid, best_u, best_cost, cell) -> list[tuple[
         if abs(u_grid[i] - best_u) <= 2 * cell + 1e-12:
             continue
         delta = float(best[i] - best_cost)
-        if delta < AMBIGUITY_CHI2:
+        if delta / max(1.0, tau) < AMBIGUITY_CHI2:
             found.append((float(u_grid[i]), delta))
     return found

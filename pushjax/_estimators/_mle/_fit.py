@@ -127,12 +127,14 @@ def _restart(est, data, mask, t1, theta, iterations) -> tuple[_Fit, Array]:
     `iterations` steps from the grid's `REFINED_MINIMA` lowest local minima in
     u₀ and from `theta`, one after the other. The most likely fit wins.
 
-    Returns `(fit, grid_cost)`. The grid separates the basins on either side of the
-    fold; refining only its minima keeps a restart to a few fits.
+    Returns `(fit, grid_cost, ends, costs)`: the winner, the grid's costs, and each
+    refined start's end point `(R, P)` and cost `(R,)` (`_refine`). The grid separates
+    the basins on either side of the fold; refining only its minima keeps a restart to
+    a few fits.
     """
     points, grid_cost = _restart_points(est, data, mask, t1, theta)
-    fit = _refine(est, data, mask, t1, points, points.shape[0], est.damping, iterations)
-    return fit, grid_cost
+    fit, ends, costs = _refine(est, data, mask, t1, points, points.shape[0], est.damping, iterations)
+    return fit, grid_cost, ends, costs
 
 
 def _restart_points(est, data, mask, t1, theta) -> tuple[Array, Array]:
@@ -158,7 +160,9 @@ def _restart_points(est, data, mask, t1, theta) -> tuple[Array, Array]:
 def _refine(est, data, mask, t1, points, count, damping, iterations) -> _Fit:
     """`_steps` from each of the first `count` rows of `points` in turn (`count` may be
     traced: the on-line updates refine one point, their restarts all of them); the
-    lowest cost wins, the first of equal ones (as `argmin`).
+    lowest cost wins, the first of equal ones (as `argmin`). Returns `(fit, ends,
+    costs)`: the winning `_Fit`, and every start's end point `(R, P)` and cost `(R,)`
+    (R = `points.shape[0]`; rows past `count` hold their start and an inf cost).
 
     One loop over the starts, so that a program holds one copy of the residual's
     forward-mode derivatives (the largest part of a fit's program) however many
@@ -168,12 +172,15 @@ def _refine(est, data, mask, t1, points, count, damping, iterations) -> _Fit:
         lambda p: _steps(est, data, mask, t1, p, damping, iterations), points[0]
     )
 
-    def body(k, best):
+    def body(k, carry):
+        best, ends, costs = carry
         fit = steps(points[k])
         take = (k == 0) | (fit.cost < best.cost)
-        return jax.tree.map(lambda a, b: jnp.where(take, a, b), fit, best)
+        best = jax.tree.map(lambda a, b: jnp.where(take, a, b), fit, best)
+        return best, ends.at[k].set(fit.theta), costs.at[k].set(fit.cost)
 
-    return jax.lax.fori_loop(0, count, body, placeholder)
+    costs = jnp.full(points.shape[0], jnp.inf)
+    return jax.lax.fori_loop(0, count, body, (placeholder, points, costs))
 
 
 def _covariance(jacobian: Array) -> tuple[Array, Array]:
@@ -242,6 +249,9 @@ class MLEFit(NamedTuple):
       common to every edge of one object dropped; see `pushjax.mle_edge_bank`).
     - `start_cost`: the cost at each point of the restart's grid of u₀ (`starts`; for
       force readings of Coulomb contact, three rows of s₀, `_s0_shifts`, one after the other);
+      `refined_theta` `(R, P)`, `refined_cost` `(R,)`: where each refined start
+      ended and its cost (the grid's `REFINED_MINIMA` lowest local minima, then
+      `estimate0`'s start): other basins the data may not rule out;
       `status`: `MLEStatus`.
     """
 
@@ -256,6 +266,8 @@ class MLEFit(NamedTuple):
     num_residuals: Array
     log_evidence: Array
     start_cost: Array
+    refined_theta: Array
+    refined_cost: Array
     status: Array
 
 
@@ -301,7 +313,7 @@ def mle_fit(est: MLEEstimator, data: MLEData, estimate0: Array) -> MLEFit:
     theta0 = initial_theta(est, _finite_start(est, estimate0))
     t1 = data.times[-1]
     mask = jnp.ones(data.times.shape, bool)
-    fit, grid_cost = _restart(est, data, mask, t1, theta0, est.final_iterations)
+    fit, grid_cost, ends, end_costs = _restart(est, data, mask, t1, theta0, est.final_iterations)
     cov, singular = _covariance(fit.jacobian)
     theta_std = jnp.where(
         singular, jnp.inf, jnp.sqrt(jnp.maximum(jnp.diag(jnp.where(singular, 0.0, cov)), 0.0))
@@ -322,6 +334,8 @@ def mle_fit(est: MLEEstimator, data: MLEData, estimate0: Array) -> MLEFit:
         num_residuals=used,
         log_evidence=log_evidence,
         start_cost=grid_cost,
+        refined_theta=ends,
+        refined_cost=end_costs,
         status=_fit_status(est, fit, singular),
     )
 

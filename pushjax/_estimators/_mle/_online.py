@@ -157,7 +157,7 @@ def _online(est: MLEEstimator, data: MLEData, estimate0: Array) -> EstimatorRun:
                 est.iterations,
             ),
         )
-        fit = _refine(est, data, mask, t1, points, count, damping, n)
+        fit, _, _ = _refine(est, data, mask, t1, points, count, damping, n)
         cov, singular = _covariance(fit.jacobian)
         pad = jnp.concatenate([fit.states, jnp.broadcast_to(fit.states[-1], (step, 4))])
         sens = jnp.concatenate(
