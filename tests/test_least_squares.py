@@ -4,7 +4,8 @@ Module: `pushjax._estimators._least_squares`, with its two users
 (`projected_levenberg_marquardt` here and `pushjax.levenberg_marquardt`).
 
 References: `numpy.linalg.lstsq` (an SVD solve, independent of the normal equations)
-on linear problems; the degenerate case J = 0, where the step must be 0, not NaN.
+on linear problems; `scipy.optimize.least_squares` on a nonlinear one (the early end);
+the degenerate case J = 0, where the step must be 0, not NaN.
 """
 
 import jax
@@ -20,6 +21,7 @@ from pushjax._estimators._least_squares import (
     MIN_DAMPING,
     SHRINK,
     LeastSquaresPoint,
+    gauss_newton_decrease,
     levenberg_marquardt_update,
     marquardt_step,
     projected_levenberg_marquardt,
@@ -177,3 +179,60 @@ def test_optax_transformation_uses_the_shared_constants():
     _, rejected_state = update(x + 100.0, state)
     assert not bool(rejected_state.accepted)
     assert float(rejected_state.damping) == pytest.approx(4e-3, rel=4 * EPS)
+
+
+def test_gauss_newton_decrease_is_what_lstsq_would_remove():
+    """On r = A p - y the Gauss–Newton step reaches the least-squares minimum, so the
+    promised decrease is |r(p)|² less lstsq's residual norm; zero at the minimum."""
+    a, y = _linear_problem(rows=12)
+    p = np.ones(5)
+    r = a @ p - y
+    best = np.linalg.lstsq(a, y, rcond=None)[0]
+    expected = r @ r - np.sum((a @ best - y) ** 2)
+    got = float(gauss_newton_decrease(jnp.asarray(a), jnp.asarray(r)))
+    assert got == pytest.approx(expected, rel=1e-9)
+    at_min = float(gauss_newton_decrease(jnp.asarray(a), jnp.asarray(a @ best - y)))
+    assert abs(at_min) < 1e-9 * np.sum((a @ best - y) ** 2)
+
+
+def test_converged_loop_ends_early_at_scipys_minimum():
+    """`converged_rtol`: on a nonlinear fit (a decaying sine, 5 parameters, noisy data)
+    the loop ends long before its 500 allowed steps, at SciPy's minimum."""
+    from scipy.optimize import least_squares
+
+    rng = np.random.default_rng(2)
+    t = np.linspace(0.0, 3.0, 60)
+    truth = np.array([1.5, 0.7, 2.1, 0.3, 0.2])
+
+    def model(p, t):
+        return p[0] * np.exp(-p[1] * t) * np.sin(p[2] * t + p[3]) + p[4]
+
+    y = model(truth, t) + 0.05 * rng.standard_normal(t.size)
+    p0 = np.array([1.0, 0.5, 2.0, 0.0, 0.0])
+    reference = least_squares(lambda p: model(p, t) - y, p0, xtol=1e-15, ftol=1e-15, gtol=1e-15)
+    calls = []
+
+    def residual(p):
+        jax.debug.callback(lambda: calls.append(1))
+        r = p[0] * jnp.exp(-p[1] * t) * jnp.sin(p[2] * t + p[3]) + p[4] - y
+        return r, (jnp.zeros(()), jnp.asarray(True))
+
+    p, r, *_ = jax.jit(
+        lambda q: projected_levenberg_marquardt(
+            residual, q, 1.0, 500, lambda x: x, converged_rtol=1e-10
+        )
+    )(jnp.asarray(p0))
+    # Stationary to `converged_rtol`: the distance to SciPy's minimum in the metric of
+    # JᵀJ (the χ² it would still remove, to second order) is within a few times
+    # 1e-10 of the cost (the decrease promised at p is at most that).
+    d = np.asarray(p) - reference.x
+    cost = float(jnp.sum(r**2))
+    assert d @ (reference.jac.T @ reference.jac) @ d <= 4e-10 * cost, d
+    assert cost == pytest.approx(2 * reference.cost, rel=1e-9)
+    assert len(calls) < 50, len(calls)  # the evaluations, of 501 allowed
+    # Without it, every step is taken.
+    calls.clear()
+    jax.jit(lambda q: projected_levenberg_marquardt(residual, q, 1.0, 60, lambda x: x))(
+        jnp.asarray(p0)
+    )
+    assert len(calls) == 61

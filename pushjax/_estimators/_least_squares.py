@@ -44,6 +44,7 @@ __all__ = [
     "MIN_DAMPING",
     "SHRINK",
     "LeastSquaresPoint",
+    "gauss_newton_decrease",
     "levenberg_marquardt_update",
     "marquardt_step",
     "projected_levenberg_marquardt",
@@ -178,8 +179,25 @@ def traced_once(fn, *example):
     return fn, jax.tree.map(lambda x: jnp.zeros(x.shape, x.dtype), shapes)
 
 
+def gauss_newton_decrease(jacobian: Array, residual: Array) -> Array:
+    r"""The decrease of $\lVert r\rVert^2$ that the (floored, `MIN_DAMPING`) Gauss–Newton
+    step $\Delta$ promises, $\lVert r\rVert^2 - \lVert r + J\Delta\rVert^2 =
+    -2\,r^\top J\Delta - \lVert J\Delta\rVert^2$: the squared Newton decrement, zero
+    at a stationary point and independent of the parameters' units."""
+    step = marquardt_step(jacobian.T @ jacobian, jacobian.T @ residual, MIN_DAMPING)
+    jd = jacobian @ step
+    return -2.0 * jnp.dot(residual, jd) - jnp.dot(jd, jd)
+
+
 def projected_levenberg_marquardt(
-    residual, p0: Array, damping, iterations, project, *, aux_jacobian: bool = False
+    residual,
+    p0: Array,
+    damping,
+    iterations,
+    project,
+    *,
+    aux_jacobian: bool = False,
+    converged_rtol=None,
 ):
     """`iterations` projected Levenberg–Marquardt steps on `½|r(p)|²` from `p0`.
 
@@ -191,6 +209,12 @@ def projected_levenberg_marquardt(
     accepted)` at the best point found (the start if no step was accepted). With
     `aux_jacobian`, `aux` is `(aux, ∂aux/∂p)`: the same forward-mode pass differentiates
     the auxiliary output too (e.g. a model trajectory, for its uncertainty).
+
+    `converged_rtol` (default None: every step is taken) ends the steps early, once
+    the best point is stationary: when the decrease of |r|² that a
+    Gauss–Newton step from it promises (`gauss_newton_decrease`) is at most
+    `converged_rtol` times its cost (plus 1e-20, for exact data). A point on a bound,
+    whose step the projection cuts, takes every step.
     """
 
     def evaluate(p):
@@ -225,5 +249,23 @@ def projected_levenberg_marquardt(
     # The first pass (i = 0) always replaces this placeholder "best" with p0's values.
     evaluate, placeholder = traced_once(evaluate, p0)
     carry = (p0, placeholder, jnp.asarray(damping, float), jnp.asarray(0, jnp.int32))
-    _, best, lam, accepted = jax.lax.fori_loop(0, iterations + 1, body, carry)
+    if converged_rtol is None:
+        _, best, lam, accepted = jax.lax.fori_loop(0, iterations + 1, body, carry)
+    else:
+
+        def stationary(best):
+            decrease = gauss_newton_decrease(best.jacobian, best.residual)
+            return jnp.isfinite(best.cost) & (decrease <= converged_rtol * best.cost + 1e-20)
+
+        def more(state):
+            i, _, done = state
+            return (i < iterations + 1) & ~done
+
+        def step(state):
+            i, carry, _ = state
+            carry = body(i, carry)
+            return i + 1, carry, stationary(carry[1])
+
+        state = (jnp.asarray(0, jnp.int32), carry, jnp.asarray(False))
+        _, (_, best, lam, accepted), _ = jax.lax.while_loop(more, step, state)
     return best.params, best.residual, best.jacobian, best.aux, best.ok, lam, accepted

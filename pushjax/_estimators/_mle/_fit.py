@@ -40,8 +40,16 @@ class _Fit(NamedTuple):
     damping: Array
 
 
+#: The steps of a fit end early once the best point is stationary: a Gauss–Newton step
+#: from it promises to lower χ² by at most this share of it (`projected_levenberg_
+#: marquardt(converged_rtol=...)`). At χ² ~ 10³ that is ~1e-7: the point is within
+#: ~3e-4 standard errors of the minimum the steps approach.
+CONVERGED_RTOL = 1e-10
+
+
 def _steps(est, data, mask, t1, theta0, damping, iterations) -> _Fit:
-    """`iterations` projected Levenberg–Marquardt steps from `theta0`."""
+    """Up to `iterations` projected Levenberg–Marquardt steps from `theta0`, fewer once
+    converged (`CONVERGED_RTOL`)."""
 
     def residual(theta):
         return _residual(est, theta, data, mask, t1)
@@ -53,6 +61,7 @@ def _steps(est, data, mask, t1, theta0, damping, iterations) -> _Fit:
         iterations,
         lambda q: _project(est, q),
         aux_jacobian=True,
+        converged_rtol=CONVERGED_RTOL,
     )
     cost = jnp.where(ok & jnp.all(jnp.isfinite(r)), jnp.sum(r**2), jnp.inf)
     return _Fit(theta, cost, J, states, S, ok & jnp.isfinite(cost), lam)
