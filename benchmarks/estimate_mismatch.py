@@ -16,7 +16,10 @@ sample with a motion-capture pose), the median and 90th percentile of the final
 position and yaw errors, the same for "the object does not move" and for pushjax's
 model run open loop from the true start (`open_loop_from_truth`: what a perfect fit
 of the start would reach with the scenario's friction), the u₀ error, how
-often the status was `ok` when an error exceeded 3 standard errors or 2 cm, and the
+often the status was `ok` when an error exceeded 3 standard errors or 2 cm, the u₀
+error against its Cramér–Rao bound (`pushjax.mle_information` at the true start, with
+the fit's μ, bias and noise model: what the readings' noise alone would allow; the
+simulator's physics beyond pushjax's model is not in it), and the
 time per recording with and without compiling.
 
     python benchmarks/estimate_mismatch.py [--files 24] [--data DIR] [--out DIR]
@@ -126,7 +129,7 @@ def open_loop_from_truth(problem, e, pose0, last: int, pose1):
     x0 = _rest_state(est, jnp.asarray(r * phi), jnp.asarray(u0))
     states, fitted, ok = _open_loop(est, initial_theta(est, x0), problem.data.times)
     if not bool(ok):
-        return math.nan, math.nan, math.nan
+        return math.nan, math.nan, math.nan, math.nan
     p_last = pushjax.finger_motion(est.push, times[last])[0]
     pose = np.asarray(pushjax.world_pose(fitted, states[last], p_last))
     # The fit's cost at the true start (its own μ and bias) less its cost at the fit,
@@ -139,11 +142,21 @@ def open_loop_from_truth(problem, e, pose0, last: int, pose1):
     extra = float(_cost(est, jnp.asarray(start_theta), problem.data)) - float(
         _cost(est, jnp.asarray(fitted_theta), problem.data)
     )
+    # The Cramér–Rao bound of u₀ at the true start (the fit's μ, bias and noise model).
+    info, _ = _information(est, problem.data, jnp.asarray(start_theta))
+    crlb_u0 = float(np.sqrt(np.linalg.inv(np.asarray(info))[1, 1]))
     return (
         float(np.hypot(*(pose[:2] - pose1[:2]))),
         float(_wrap_deg(pose[2] - pose1[2])),
         extra,
+        crlb_u0,
     )
+
+
+@eqx.filter_jit
+def _information(est, data, theta):
+    """`pushjax.mle_information` at θ, compiled once."""
+    return pushjax.mle_information(est, data, theta)
 
 
 @eqx.filter_jit
@@ -182,7 +195,9 @@ def estimate_file(path: Path, side: int, file_truth: dict):
     # Final position error over its standard error (the larger of x, y).
     z_final = float(np.max(np.abs(d[:2]) / np.maximum(e.pose_std[last, :2], 1e-300)))
     pose0 = true_start_pose(file_truth, rec.t0 + float(np.asarray(rec.t)[i_s]))
-    open_cm, open_deg, start_cost = open_loop_from_truth(problem, e, pose0, last, final_truth)
+    open_cm, open_deg, start_cost, crlb_u0 = open_loop_from_truth(
+        problem, e, pose0, last, final_truth
+    )
     u0, u0_se = e.params["u0"]
     z_u0 = None if score["u0_error_cm"] is None else score["u0_error_cm"] / u0_se
     return {
@@ -194,6 +209,7 @@ def estimate_file(path: Path, side: int, file_truth: dict):
         "u0_stderr_cm": u0_se,
         "u0_error_cm": score["u0_error_cm"],
         "u0_error_still_cm": score["baseline"]["u0_error_cm"],
+        "u0_crlb_cm": crlb_u0,
         "initial_position_error_cm": initial_cm,
         "initial_yaw_error_deg": initial_deg,
         "final_position_error_cm": score["final_position_error_cm"],
@@ -280,6 +296,9 @@ def main(argv=None) -> int:
         "search_missed_better_start": int(np.sum(col["cost_at_true_start_minus_fit"] < 0)),
         "u0_error_median_cm": _pct(col["u0_error_cm"], 50),
         "u0_error_still_median_cm": _pct(col["u0_error_still_cm"], 50),
+        "u0_crlb_median_cm": _pct(col["u0_crlb_cm"], 50),
+        "u0_error_over_crlb_median": _pct(col["u0_error_cm"] / col["u0_crlb_cm"], 50),
+        "u0_within_2_crlb": int(np.sum(col["u0_error_cm"] <= 2 * col["u0_crlb_cm"])),
         "gross_errors": int(gross.sum()),
         "gross_errors_reported_ok": int((gross & is_ok).sum()),
         "beyond_3_stderr": int(beyond.sum()),
@@ -308,6 +327,9 @@ def main(argv=None) -> int:
         "cost at the true start (fitted mu, bias) is below the fit's",
         f"u0 error                   median {sm['u0_error_median_cm']:.3g} cm (middle of "
         f"the edge: {sm['u0_error_still_median_cm']:.3g} cm)",
+        f"u0 error / CRLB            median {sm['u0_error_over_crlb_median']:.3g} (median "
+        f"CRLB {sm['u0_crlb_median_cm']:.3g} cm); within 2 CRLB in {sm['u0_within_2_crlb']} "
+        f"of {n}",
         f"final error > 2 cm         {sm['gross_errors']}, of them reported ok: "
         f"{sm['gross_errors_reported_ok']}",
         f"final error > 3 stderr     {sm['beyond_3_stderr']}, of them reported ok: "

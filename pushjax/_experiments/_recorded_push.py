@@ -463,9 +463,56 @@ def push_after(push: Push, t_start: float) -> Push:
     return Push(v, np.asarray(rows).reshape(-1, 3), position=p)
 
 
+#: Arrays of the per-recording helpers below are padded to a multiple of this many rows
+#: (the push to at least `SEGMENTS` segments): recordings of other lengths then share
+#: their compiled programs instead of compiling every primitive for every length.
+ROWS = 256
+SEGMENTS = 8
+
+
+def _padded(x: np.ndarray) -> np.ndarray:
+    """`x` with its last row repeated up to a multiple of `ROWS` rows."""
+    x = np.asarray(x)
+    extra = -x.shape[0] % ROWS
+    return np.concatenate([x, np.repeat(x[-1:], extra, axis=0)]) if extra else x
+
+
+def _padded_push(push: Push) -> Push:
+    return pad_push(push, max(SEGMENTS, int(push.durations.shape[0])))
+
+
+@eqx.filter_jit
+def _speed_at(push: Push, t):
+    return jnp.linalg.norm(jax.vmap(lambda s: finger_motion(push, s)[1])(t), axis=1)
+
+
 def _speeds(push: Push, t: np.ndarray) -> np.ndarray:
-    v = jax.vmap(lambda s: finger_motion(push, s)[1])(jnp.asarray(t))
-    return np.linalg.norm(np.asarray(v), axis=1)
+    """The finger's speed (cm/s) at the times `t`."""
+    return np.asarray(_speed_at(_padded_push(push), jnp.asarray(_padded(t))))[: len(t)]
+
+
+@eqx.filter_jit
+def _forces(sensor: ForceSensor, raw):
+    """The world-frame forces `(K, 2)` of raw readings `(K, 2)` (`sensor_force`)."""
+    return jax.vmap(lambda r: sensor_force(sensor, r))(raw)
+
+
+def _world_forces(sensor: ForceSensor, raw: np.ndarray) -> np.ndarray:
+    return np.asarray(_forces(sensor, jnp.asarray(_padded(raw))))[: len(raw)]
+
+
+@eqx.filter_jit
+def _velocities(push: Push, system: PushSystem, states, times):
+    """The centroid's world velocity `(K, 2)` (cm/s) along states `(K, 4)` at `times`,
+    and the contact normals `(K, 2)` (from the finger's centre to the contact)."""
+
+    def one(x, tau):
+        _, v_F, _ = finger_motion(push, tau)
+        _, n, tangent = contact_frame(system, x[0])
+        v_n = jnp.dot(v_F, n) - x[1] * x[2]
+        return x[3] * tangent + v_n * n, n
+
+    return jax.vmap(one)(states, times)
 
 
 def _circular_median(angles: np.ndarray) -> float:
@@ -667,9 +714,7 @@ def prepare_recording(
     )
     window = np.arange(i_s, i_e + 1)
     valid = np.asarray(recording.raw_valid[window], bool)
-    f_world = np.asarray(
-        jax.vmap(lambda r: sensor_force(sensor0, r))(jnp.asarray(recording.raw[window]))
-    )
+    f_world = _world_forces(sensor0, recording.raw[window])
     magnitude = np.linalg.norm(f_world, axis=1)
     threshold = 5.0 * noise0 if force_threshold is None else float(force_threshold)
     strong = np.flatnonzero(valid & (magnitude > threshold))
@@ -748,18 +793,19 @@ def fit_recording(problem: RecordingProblem, *, refit_noise: bool = True) -> Pus
     K = i_e - i_s + 1
     valid = np.asarray(data.raw_valid)[:K]
     noise0 = float(est.force_noise)
-    fit_fn = _bank_fn if bank else _fit_fn
 
-    def run(e):
-        result = fit_fn(e, data)
+    def run(e, x0=NO_START):
         if bank:
+            result = _bank_fn(e, data)
             k = int(np.argmax(np.asarray(result.probabilities)))
             return result, jax.tree.map(lambda a: a[k], result.fits)
-        return None, result
+        return None, _fit_fn(e, data, jnp.asarray(x0))
 
     bank_result, best = run(est)
+    first_u0 = None
     noise = noise0
     if refit_noise:
+        first_u0 = float(np.asarray(best.theta)[1])
         residual, force = _raw_residuals(est, data, best.theta, K, valid, bank_result)
         if est.force_vibration is None:
             noise, kappa = _mad(residual.reshape(-1)), None
@@ -769,18 +815,30 @@ def fit_recording(problem: RecordingProblem, *, refit_noise: bool = True) -> Pus
             est = eqx.tree_at(lambda x: x.force_noise, est, jnp.asarray(noise))
             if kappa is not None:
                 est = eqx.tree_at(lambda x: x.force_vibration, est, jnp.asarray(kappa))
-            bank_result, best = run(est)
+            if bank:
+                bank_result, best = run(est)
+            else:
+                # Started from the first fit's contact as well as from the grid's
+                # minima (the grid at the guesses of μ and the bias: a grid at the first
+                # fit's values favours its basin, and missed lower ones).
+                _, best = run(est, np.asarray(best.states[0]))
         else:
             noise = noise0
     estimate = _estimate(
         est, data, bank_result, best, problem.recording, problem.push, i_s, i_e, noise
     )
-    return _checked(estimate, est, data, best, problem)
+    return _checked(estimate, est, data, best, problem, first_u0)
+
+
+#: `_fit_fn`'s `x0` for a fit without a start of its own (at rest mid-edge): one array
+#: type (float64, not weakly typed) for every call, so that they share one program.
+NO_START = np.full(4, np.nan)
 
 
 @eqx.filter_jit
-def _fit_fn(est, data):
-    return mle_fit(est, data, jnp.full(4, jnp.nan))
+def _fit_fn(est, data, x0):
+    """`mle_fit` from the state `x0` (NaN: at rest mid-edge) and the restart grid."""
+    return mle_fit(est, data, x0)
 
 
 def _bank_fn(est, data):
@@ -789,7 +847,10 @@ def _bank_fn(est, data):
     fit (a vmapped bank is a second program as large, and on CPU its lanes wait for the
     slowest edge). The edge is an array leaf, so every edge reuses the program."""
     edges = pushable_edges(est.system)
-    fits = [_fit_fn(eqx.tree_at(lambda x: x.system.edge, est, jnp.asarray(e)), data) for e in edges]
+    x0 = jnp.asarray(NO_START)
+    fits = [
+        _fit_fn(eqx.tree_at(lambda x: x.system.edge, est, jnp.asarray(e)), data, x0) for e in edges
+    ]
     return edge_bank(edges, jax.tree.map(lambda *a: jnp.stack(a), *fits))
 
 
@@ -871,20 +932,12 @@ def _estimate(est, data, bank_result, best, recording, push, i_s, i_e, noise) ->
     pose_std = np.asarray(best.pose_std)[:K]
     u_std = np.asarray(best.states_std)[:K, 1]
     fitted = _system_at(est, theta)
-
-    def velocity(x, tau):
-        _, v_F, _ = finger_motion(est.push, tau)
-        _, n, tangent = contact_frame(fitted, x[0])
-        v_n = jnp.dot(v_F, n) - x[1] * x[2]
-        return x[3] * tangent + v_n * n
-
-    tau = np.asarray(data.times)[:K]
-    vel = np.asarray(jax.vmap(velocity)(jnp.asarray(states), jnp.asarray(tau)))
+    # On the padded window (the shapes of every recording of its bucket), then cut.
+    vel = np.asarray(_velocities(est.push, fitted, best.states, data.times)[0])[:K]
     predicted = _predict(est, data, best.theta)["raw"]
     sensor = _fitted_sensor(est, theta)
-    to_force = jax.vmap(lambda r: sensor_force(sensor, r))
-    force = np.asarray(to_force(jnp.asarray(np.asarray(data.raw)[:K])))
-    predicted_force = np.asarray(to_force(predicted[:K]))
+    force = np.asarray(_forces(sensor, data.raw))[:K]
+    predicted_force = np.asarray(_forces(sensor, predicted))[:K]
     edge = int(system.edge)
     probabilities = None
     if bank_result is not None:
@@ -919,9 +972,10 @@ def _estimate(est, data, bank_result, best, recording, push, i_s, i_e, noise) ->
     )
 
 
-def _checked(estimate: PushEstimate, est, data, best, problem) -> PushEstimate:
+def _checked(estimate: PushEstimate, est, data, best, problem, first_u0=None) -> PushEstimate:
     r"""`estimate` with the checks of `_recording_checks` applied: its standard errors
-    inflated by $\sqrt{\max(1, τ)}$, and its status flags and their sentences."""
+    inflated by $\sqrt{\max(1, τ)}$, and its status flags and their sentences.
+    `first_u0`: u₀ of the first fit, before the noise refit (None without one)."""
     i_s, i_e = problem.window
     K = i_e - i_s + 1
     valid = np.asarray(data.raw_valid)[:K]
@@ -967,9 +1021,7 @@ def _checked(estimate: PushEstimate, est, data, best, problem) -> PushEstimate:
         )
     # The model's normal force: the force on the finger along -n (n points from the
     # finger's centre to the contact).
-    normals = np.asarray(
-        jax.vmap(lambda x: contact_frame(system, x[0])[1])(jnp.asarray(estimate.states))
-    )
+    normals = np.asarray(_velocities(est.push, system, best.states, data.times)[1])[:K]
     push_force = -np.sum(estimate.predicted_force * normals, axis=1)
     left = contact_left(
         estimate.states[:, 1], float(system.u_lo), float(system.u_hi), push_force
@@ -990,12 +1042,21 @@ def _checked(estimate: PushEstimate, est, data, best, problem) -> PushEstimate:
     for u, delta in ambiguous_minima(rows, u_grid, u_best, cost, cell, tau):
         if all(abs(u - v) > 2 * cell for v, _ in alternatives):
             alternatives.append((u, delta))
-    if alternatives:
+    moved = first_u0 is not None and abs(first_u0 - u_best) > 2 * cell
+    if alternatives or moved:
         labels.append("ambiguous")
-        messages.append(
-            "ambiguous: the data fit another contact about as well: "
-            + ", ".join(f"u0 = {u:.3g} cm (cost {d:+.3g})" for u, d in alternatives)
-        )
+        parts = []
+        if alternatives:
+            parts.append(
+                "the data fit another contact about as well: "
+                + ", ".join(f"u0 = {u:.3g} cm (cost {d:+.3g})" for u, d in alternatives)
+            )
+        if moved:
+            parts.append(
+                f"the fit's basin changed with its noise model (u0 = {first_u0:.3g} cm "
+                f"before the noise refit, {u_best:.3g} cm after)"
+            )
+        messages.append("ambiguous: " + "; ".join(parts))
     for flag, text in (
         (MLEStatus.AT_BOUND, "at bound: u0 on an end of the edge, or s0 on an end of its "
          "interval (the projection is active)"),

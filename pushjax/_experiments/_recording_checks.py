@@ -42,7 +42,9 @@ threshold:
   (`PushEstimate.alternatives`). The minima are the fit's refined starts
   (`MLEFit.refined_theta`, `refined_cost`: `refined_alternatives`) and the restart
   grid's own local minima (unrefined, so their costs are upper bounds:
-  `ambiguous_minima`).
+  `ambiguous_minima`). It also fires when the noise refit moved u₀ by more than two
+  cells from the first fit's (`pushjax.estimate_recording`): a basin that the noise
+  model's details choose is not one the data choose.
 - `at_bound`, `ill_conditioned` and `failed` are `MLEStatus`'s own flags.
 
 `ok` means that none of these fired.

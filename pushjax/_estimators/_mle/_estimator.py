@@ -225,7 +225,7 @@ class MLEEstimator(AbstractEstimator):
                 raise InputError(
                     f"mle.force_vibration: must be a finite number >= 0, got {force_vibration!r}"
                 )
-            self.force_vibration = jnp.asarray(kappa)
+            self.force_vibration = jnp.asarray(float(kappa))  # weakly typed, as force_noise
         self.sample_rate = positive_number(sample_rate, "mle.sample_rate")
         interval = positive_number(update_interval, "mle.update_interval")
         self.update_interval = max(1, round(interval * self.sample_rate))
