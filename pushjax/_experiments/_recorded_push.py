@@ -117,6 +117,7 @@ __all__ = [
     "fit_recording",
     "mitpush_recording",
     "motion_span",
+    "noise_and_vibration",
     "prepare_recording",
     "score_estimate",
     "true_contact",
@@ -877,7 +878,7 @@ def _raw_residuals(est, data, theta, K, valid, bank_result):
     return error, (predicted - offset)[valid]
 
 
-def along_across(error: np.ndarray, force: np.ndarray) -> np.ndarray:
+def _along_across(error: np.ndarray, force: np.ndarray) -> np.ndarray:
     """The parts `(M, 2)` of errors `(M, 2)` along and across the forces `force`
     `(M, 2)` (counter-clockwise; a zero force leaves the error as it is)."""
     g2 = np.sum(force * force, axis=1)
@@ -907,7 +908,7 @@ def noise_and_vibration(error: np.ndarray, force: np.ndarray) -> tuple[float, fl
     0.005: a reading scaled by (1 ± 2) is not a force sensor's).
     """
     g2 = np.sum(force * force, axis=1)
-    along, across = along_across(error, force).T
+    along, across = _along_across(error, force).T
     use = g2 > 0
     sigma = _mad(across[use]) if use.sum() >= 2 else _mad(error.reshape(-1))
     if not (np.isfinite(sigma) and sigma > 0) or use.sum() < 2:
@@ -980,7 +981,7 @@ def _checked(estimate: PushEstimate, est, data, best, problem, first_u0=None) ->
     K = i_e - i_s + 1
     valid = np.asarray(data.raw_valid)[:K]
     period = float(np.asarray(data.times)[1] - np.asarray(data.times)[0])
-    residual = along_across(estimate.predicted_force - estimate.force, estimate.predicted_force)
+    residual = _along_across(estimate.predicted_force - estimate.force, estimate.predicted_force)
     tau = long_run_variance_ratio(residual, valid, period)
     inflation = math.sqrt(max(1.0, tau))
     params = {k: (v, se * inflation) for k, (v, se) in estimate.params.items()}
