@@ -173,23 +173,21 @@ def known_edge(mit):
     return code, out / path.stem, printed, compiled
 
 
-#: Standard errors: the fit's Laplace standard errors use the force noise re-estimated
-#: from the residuals (1.4826 MAD), so a Gaussian error beyond 5 of them has odds
-#: 6e-7 (two-sided). The recording's 14 Hz, ±20% vibration is not in the model; it is
-#: zero-mean over the 0.7 s window (~10 periods), and the measured errors of μ and the
-#: bias stay below 1 standard error, so 5 leaves a wide margin. (The pose's and u0's
-#: standard errors are not usable as bounds here: the fit reports x_stderr ~7 cm,
-#: theta_stderr ~1000 rad and u0_stderr ~80 cm for errors of 0.1-0.8 cm, a
-#: near-singular Laplace covariance along s0/u0, so 5 of them would pass anything.)
+#: Standard errors: the fit's Laplace standard errors use the noise model re-estimated
+#: from the residuals (σ_f and the vibration κ, `noise_and_vibration`), so a Gaussian
+#: error beyond 5 of them has odds 6e-7 (two-sided). The recording's 14 Hz, ±20%
+#: vibration is a sine, which the model takes as white vibration along the force; it
+#: is zero-mean over the 0.7 s window (~10 periods), so 5 leaves a margin for it. With
+#: the vibration modelled u0's standard error is regular (0.02 cm; it was ~80 cm under
+#: isotropic noise, which swamped the force's direction), and u0 is held to 5 of them.
 K_SE = 5.0
 #: Motion capture noise of `_synthetic` (cm, rad), which the score's truth carries.
 POSE_NOISE = (0.05, 0.002)
-#: The pose accuracy required of a fit, a specification rather than a derived bound
-#: (the standard errors above being unusable): the final position within 0.5 cm (the
-#: probe's radius, 0.475 cm: the finger must be placed on the right spot of the edge),
-#: 1/13 of the 6.5 cm the object travels; the yaw within 3°. Measured on `known_edge`:
-#: 0.15 cm, 0.65° at the end; along the path 0.22 cm at most (at the start, where the
-#: fit trades u0 (0.86 cm off) against the yaw (7.7° off) along the flat s0/u0 direction).
+#: The pose accuracy required of a fit, a specification rather than a derived bound:
+#: the final position within 0.5 cm (the probe's radius, 0.475 cm: the finger must be
+#: placed on the right spot of the edge), 1/13 of the 6.5 cm the object travels; the
+#: yaw within 3°. Measured on `known_edge` against the motion capture: 0.05 cm, 0.16°
+#: at the end, RMS 0.05 cm and 0.22° along the window.
 POSITION_TOL, YAW_TOL_DEG = 0.5, 3.0
 
 

@@ -231,7 +231,9 @@ def test_vibration_cost_has_finite_gradients_at_its_edges(kappa, force):
     assert np.all(np.isfinite(dg)) and np.isfinite(dk)
     if kappa > 0 and np.any(np.asarray(force)):
         h = 1e-6 * float(jnp.linalg.norm(g))
-        fd = [(cost(g.at[i].add(h), kappa) - cost(g.at[i].add(-h), kappa)) / (2 * h) for i in (0, 1)]
+        fd = [
+            (cost(g.at[i].add(h), kappa) - cost(g.at[i].add(-h), kappa)) / (2 * h) for i in (0, 1)
+        ]
         np.testing.assert_allclose(dg, fd, rtol=1e-6)
         hk = 1e-6
         fdk = (cost(g, kappa + hk) - cost(g, kappa - hk)) / (2 * hk)

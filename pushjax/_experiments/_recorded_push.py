@@ -59,8 +59,9 @@ errors are taken at the samples of the window where it is valid: the final posit
 and yaw error (at the last such sample), the RMS pose error over time and the error of
 $u_0$ (the true contact from the true pose at the first such sample, the distance
 along the contact edge from its foot to the finger, against the estimate's contact at
-that sample: $\hat u_0$ when the truth starts with the window). The baseline "the object does not move"
-keeps the first true pose of the window and guesses $u_0$ at the middle of the edge.
+that sample: $\hat u_0$ when the truth starts with the window). The baseline "the
+object does not move" keeps the first true pose of the window and guesses $u_0$ at
+the middle of the edge.
 """
 
 from __future__ import annotations
@@ -661,7 +662,8 @@ def prepare_recording(
 
     **Arguments:** `system`, `recording`, `edge`, `fit`, `loss`, `contact`,
     `start_fraction`, `end_fraction`, `force_threshold`, `num_samples`, `starts`,
-    `forward` and `vibration`, as for `estimate_recording`. **Returns** a `RecordingProblem`. Raises
+    `forward` and `vibration`, as for `estimate_recording`. **Returns** a
+    `RecordingProblem`. Raises
     `pushjax.RecordingError` (one line) when the finger never pushes or never touches
     the object.
     """
@@ -751,7 +753,7 @@ def prepare_recording(
         jnp.asarray(raw_valid),
     )
     model_push = push_after(push, float(t[i_s]))
-    model_push = pad_push(model_push, max(8, int(model_push.durations.shape[0])))
+    model_push = _padded_push(model_push)
     settings = dict(
         measurement="force",
         contact=contact,
@@ -787,7 +789,8 @@ def fit_recording(problem: RecordingProblem, *, refit_noise: bool = True) -> Pus
 
     **Arguments:** `problem` (a `RecordingProblem` from `prepare_recording`) and
     `refit_noise` (re-estimate the force noise, and the vibration where the
-    estimator models it, from the residuals and fit again, default True). **Returns** a `PushEstimate`.
+    estimator models it, from the residuals and fit again, default True). **Returns**
+    a `PushEstimate`.
     """
     est, data, bank = problem.estimator, problem.data, problem.bank
     i_s, i_e = problem.window
@@ -816,19 +819,17 @@ def fit_recording(problem: RecordingProblem, *, refit_noise: bool = True) -> Pus
             est = eqx.tree_at(lambda x: x.force_noise, est, jnp.asarray(noise))
             if kappa is not None:
                 est = eqx.tree_at(lambda x: x.force_vibration, est, jnp.asarray(kappa))
-            if bank:
-                bank_result, best = run(est)
-            else:
-                # Started from the first fit's contact as well as from the grid's
-                # minima (the grid at the guesses of μ and the bias: a grid at the first
-                # fit's values favours its basin, and missed lower ones).
-                _, best = run(est, np.asarray(best.states[0]))
+            # Started from the first fit's contact as well as from the grid's minima
+            # (the grid at the guesses of μ and the bias: a grid at the first fit's
+            # values favours its basin, and missed lower ones). The bank starts each
+            # edge from the grid alone.
+            bank_result, best = run(est, NO_START if bank else np.asarray(best.states[0]))
         else:
             noise = noise0
-    estimate = _estimate(
+    estimate, normals = _estimate(
         est, data, bank_result, best, problem.recording, problem.push, i_s, i_e, noise
     )
-    return _checked(estimate, est, data, best, problem, first_u0)
+    return _checked(estimate, normals, est, data, best, problem, first_u0)
 
 
 #: `_fit_fn`'s `x0` for a fit without a start of its own (at rest mid-edge): one array
@@ -910,15 +911,20 @@ def noise_and_vibration(error: np.ndarray, force: np.ndarray) -> tuple[float, fl
     g2 = np.sum(force * force, axis=1)
     along, across = _along_across(error, force).T
     use = g2 > 0
-    sigma = _mad(across[use]) if use.sum() >= 2 else _mad(error.reshape(-1))
-    if not (np.isfinite(sigma) and sigma > 0) or use.sum() < 2:
+    if use.sum() < 2:  # no force to tell along from across
+        return _mad(error.reshape(-1)), 0.0
+    sigma = _mad(across[use])
+    if not (np.isfinite(sigma) and sigma > 0):
         return sigma, 0.0
     var = sigma**2 + VIBRATION_GRID[:, None] ** 2 * g2[use][None, :]
     nll = np.sum(along[use][None, :] ** 2 / var + np.log(var), axis=1)
     return sigma, float(VIBRATION_GRID[int(np.argmin(nll))])
 
 
-def _estimate(est, data, bank_result, best, recording, push, i_s, i_e, noise) -> PushEstimate:
+def _estimate(est, data, bank_result, best, recording, push, i_s, i_e, noise):
+    """The `PushEstimate` of a fit (its status still empty) and the contact normals
+    `(K, 2)` along the window (from the finger's centre to the contact), which
+    `_checked` needs."""
     est = _with_edge(est, bank_result)
     K = i_e - i_s + 1
     system = est.system
@@ -934,7 +940,8 @@ def _estimate(est, data, bank_result, best, recording, push, i_s, i_e, noise) ->
     u_std = np.asarray(best.states_std)[:K, 1]
     fitted = _system_at(est, theta)
     # On the padded window (the shapes of every recording of its bucket), then cut.
-    vel = np.asarray(_velocities(est.push, fitted, best.states, data.times)[0])[:K]
+    kinematics = _velocities(est.push, fitted, best.states, data.times)
+    vel, normals = (np.asarray(a)[:K] for a in kinematics)
     predicted = _predict(est, data, best.theta)["raw"]
     sensor = _fitted_sensor(est, theta)
     force = np.asarray(_forces(sensor, data.raw))[:K]
@@ -948,7 +955,7 @@ def _estimate(est, data, bank_result, best, recording, push, i_s, i_e, noise) ->
                 np.asarray(bank_result.edges), np.asarray(bank_result.probabilities), strict=True
             )
         }
-    return PushEstimate(
+    estimate = PushEstimate(
         source=recording.source,
         edge=edge,
         edge_probabilities=probabilities,
@@ -971,11 +978,15 @@ def _estimate(est, data, bank_result, best, recording, push, i_s, i_e, noise) ->
         system=fitted,
         push=est.push,
     )
+    return estimate, normals
 
 
-def _checked(estimate: PushEstimate, est, data, best, problem, first_u0=None) -> PushEstimate:
+def _checked(
+    estimate: PushEstimate, normals, est, data, best, problem, first_u0=None
+) -> PushEstimate:
     r"""`estimate` with the checks of `_recording_checks` applied: its standard errors
     inflated by $\sqrt{\max(1, τ)}$, and its status flags and their sentences.
+    `normals` `(K, 2)`: the contact normals along the window (`_estimate`);
     `first_u0`: u₀ of the first fit, before the noise refit (None without one)."""
     i_s, i_e = problem.window
     K = i_e - i_s + 1
@@ -1022,7 +1033,6 @@ def _checked(estimate: PushEstimate, est, data, best, problem, first_u0=None) ->
         )
     # The model's normal force: the force on the finger along -n (n points from the
     # finger's centre to the contact).
-    normals = np.asarray(_velocities(est.push, system, best.states, data.times)[1])[:K]
     push_force = -np.sum(estimate.predicted_force * normals, axis=1)
     left = contact_left(
         estimate.states[:, 1], float(system.u_lo), float(system.u_hi), push_force

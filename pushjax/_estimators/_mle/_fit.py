@@ -142,7 +142,8 @@ def _restart(est, data, mask, t1, theta, iterations) -> tuple[_Fit, Array]:
     a few fits.
     """
     points, grid_cost = _restart_points(est, data, mask, t1, theta)
-    fit, ends, costs = _refine(est, data, mask, t1, points, points.shape[0], est.damping, iterations)
+    count = points.shape[0]
+    fit, ends, costs = _refine(est, data, mask, t1, points, count, est.damping, iterations)
     return fit, grid_cost, ends, costs
 
 
