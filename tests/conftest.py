@@ -118,11 +118,11 @@ def pytest_configure(config):
 #: running a long file alone at the end. Files not listed (under 15 s) follow in name
 #: order. Approximate: only the order matters.
 FILE_SECONDS = {
+    "test_estimate.py": 160,  # 101 at e0b1996, and ~60 s more for the shared recordings
     "test_mle_online.py": 149,
     "test_mle.py": 144,
     "test_newton.py": 111,
     "test_notebooks.py": 104,
-    "test_estimate.py": 101,
     "test_simulate_batch.py": 99,
     "test_table1.py": 70,
     "test_table1_estimators.py": 61,

@@ -2,21 +2,25 @@
 
 The recordings are synthetic MIT Push files (`pushjax.synthetic_mitpush`: 250 Hz
 streams, a force bias, clock offsets, a pose dropout, 14 Hz force oscillation, noisy
-tip positions and sliding contact, μ_c = 0.15), and a pushjax CSV of an independent
+tip positions and sliding contact, μ_c = 0.15), a pushjax CSV of an independent
 simulation (the maximal-coordinate reference, with effects the estimator does not
-model). Every score is checked against the simulation's truth, computed here from
-`MITPushTruth` or the reference, not from the estimate's own scoring.
+model), and the recordings of another simulator (`../shared/data/mitpush-mismatch`:
+uneven pressure, friction varying over the table). Every score is checked against the
+simulation's truth, computed here from `MITPushTruth`, the reference or the shared
+files' motion capture, not from the estimate's own scoring.
 
 Tracing and compiling the estimator's fit takes minutes, so every estimate here (the
 known edge, each edge of the banks, the CSV) shares one fit program: the same object,
 settings, sample rate and padded window length. `known_edge` compiles it; the others
-assert (with a `jax.monitoring` listener) that they compile no fit program.
+assert (with a `jax.monitoring` listener) that they compile no fit program. The shared
+recordings come at other sample rates, and compile one program for each.
 """
 
 import contextlib
 import io
 import json
 import math
+from pathlib import Path
 
 import jax
 import jax.numpy as jnp
@@ -432,6 +436,36 @@ def test_dropped_force_readings_are_a_short_window(mit, tmp_path, known_edge):
     assert estimate.samples_used < 0.5 * problem.moving_samples
 
 
+def test_contact_friction_of_a_contact_that_never_slides_is_not_identified(tmp_path):
+    """A push along the edge's normal near its middle (u₀ = -0.3 cm), in which the
+    contact sticks throughout (checked on the simulation: its tangential force stays
+    well inside the cone, |f_t| < μ_c f_n / 2): the readings bound μ_c from below
+    (|f_t|/f_n) but hold no more about it, as Coulomb's law then predicts the same
+    forces for every larger μ_c. Fitted with `--fit u0,mu,mu_c,bias` (a fit program of
+    its own), the status is `not_identified` with a sentence naming μ_c, while u₀,
+    which the turning determines, is not named."""
+    system, push = _system(), _push(angle=0.0)
+    est = MLEEstimator(system, push, measurement="force", contact="coulomb")
+    x0 = np.asarray(_rest_state(est, jnp.asarray(R * math.pi / 2), jnp.asarray(-0.3)))
+    mitpush, truth = pushjax.synthetic_mitpush(
+        system, push, x0, 0.8, key=jax.random.PRNGKey(3), force_bias=BIAS,
+        force_noise=5000.0, oscillation=(0.2, 14.0), clock_offsets=(0.003, -0.002),
+        pose_noise=POSE_NOISE, tip_noise=0.005,
+    )  # fmt: skip
+    traj = truth.trajectory
+    valid = np.asarray(traj.valid) & (np.asarray(traj.f_n) > 0)
+    assert truth.end_time > 0.79 and valid.sum() > 100
+    ratio = np.abs(np.asarray(traj.f_t)[valid]) / np.asarray(traj.f_n)[valid]
+    assert ratio.max() < 0.5 * MU_C, ratio.max()  # sticks, far inside the cone
+    path = tmp_path / "sticking.json"
+    pushjax.write_mitpush(path, mitpush)
+    _, estimate = _fit_file(path, fit=("u0", "mu", "mu_c", "bias"))
+    assert "not_identified" in estimate.status, (estimate.status, estimate.status_messages)
+    unidentified = [m for m in estimate.status_messages if m.startswith("not identified")]
+    assert unidentified and "mu_c" in unidentified[0], estimate.status_messages
+    assert "u0" not in unidentified[0], estimate.status_messages
+
+
 # An independent simulation, recorded as a pushjax CSV through a calibrated sensor: the
 # maximal-coordinate reference (tests/reference/maximal.py, its own geometry, support
 # friction quadrature, contact forces and integrator), with effects the estimator does
@@ -544,6 +578,80 @@ def test_pushjax_csv_recording(independent, known_edge, mit):
     for name, true in (("mu", MU), ("bias_x", bias[0]), ("bias_y", bias[1])):
         value, se = result["params"][name]["value"], result["params"][name]["stderr"]
         assert abs(value - true) < K_SE * se, (name, value, se)
+
+
+# The shared mismatched recordings (`../shared/data/mitpush-mismatch`, with its README):
+# 24 pushes of rect1 written in the MIT format by a simulator that is not pushjax: a
+# quasi-static model with uneven support pressure (the centre of pressure 1-5 mm off
+# the centroid), friction varying by about ±8 % over the table, sliding contact, a
+# ±40-90 % force vibration of wandering frequency, force bias, tip jitter, dropouts,
+# out-of-order stamps and clock offsets. pushjax models none of it beyond the bias and
+# a white vibration along the force.
+SHARED = Path(__file__).resolve().parents[2] / "shared" / "data" / "mitpush-mismatch"
+#: rect1 in the files' object frame (side i from vertex i to i + 1, cm).
+SHARED_VERTICES = [[4.5, 4.5], [-4.5, 4.5], [-4.5, -4.5], [4.5, -4.5]]
+#: The scenario's support friction: a guess (the files' table: about 0.30, varying).
+SHARED_MU = 0.3
+#: A final error beyond this is a gross miss, which must never be reported `ok` (issue
+#: 26's target on mismatched data; the objects move 0.7-4.7 cm, median 3.5).
+GROSS_CM = 2.0
+
+
+def test_shared_mismatched_recordings(mit, known_edge):
+    """A third of the shared mismatched recordings (every third file: two on each side),
+    read as written (stamps out of order are put in order), estimated on their known
+    side with the scenario's guesses (μ fitted from 0.3, μ_c = 0.15, the bias) and
+    scored against their own motion capture: every estimate finite and every flag with
+    its sentence; no final error above `GROSS_CM` reported `ok` (of all 24, one file
+    ends that far off, `i=0 s=0.520`, flagged `left_contact`; it is among these); the
+    median final error within `POSITION_TOL`, the accuracy asked of the fits above
+    (measured on all 24: 0.25 cm, where the object-does-not-move baseline misses by
+    2.2 cm). The window is padded to `known_edge`'s length, and one fit program serves
+    every file of the same sample rate and substeps (its static settings; asserted).
+
+    Not asserted, because it does not hold yet (issue 26): an `ok` fit's initial pose
+    within what the injected mismatch explains. Of all 24, two `ok` fits start 1.4 cm
+    off (`i=0 s=0.303`, u₀ 6.7 standard errors away) and 11° off (`i=0 s=0.429`): the
+    simulator's uneven pressure turns the object differently from pushjax's model, the
+    fit moves the start to follow the force history, and its residuals then show
+    nothing amiss (τ ≈ 2). `benchmarks/estimate_mismatch.py` reports these counts."""
+    if not (SHARED / "truth.json").is_file():
+        pytest.skip(f"no shared data at {SHARED}")
+    files = json.loads((SHARED / "truth.json").read_text())["files"][::3]
+    # `known_edge`'s window length after the CLI's padding.
+    _, _, path, _ = mit
+    known = _system(mu=0.4)
+    options = dict(fit=("u0", "mu", "bias"), loss="huber")
+    window = prepare_recording(known, mitpush_recording(pushjax.read_mitpush(path), known),
+                               **options).window  # fmt: skip
+    size = PAD * -(-(window[1] - window[0] + 1) // PAD)
+    finals, baselines, settings = [], [], set()
+    with _compiled_programs() as compiled:
+        for entry in files:
+            name, side = entry["file"], int(entry["side"])
+            system = pushjax.PushSystem(
+                pushjax.Polygon(SHARED_VERTICES), edge=side, finger_radius=R,
+                support_mu=SHARED_MU, contact_mu=MU_C, mass=MASS,
+            )  # fmt: skip
+            recording = mitpush_recording(pushjax.read_mitpush(SHARED / name), system)
+            problem = prepare_recording(system, recording, edge=side, num_samples=size, **options)
+            settings.add((problem.estimator.sample_rate, problem.estimator.grid_substeps))
+            estimate = fit_recording(problem)
+            assert np.all(np.isfinite(estimate.pose)), name
+            assert np.all(np.isfinite(estimate.pose_std)), name
+            assert all(math.isfinite(v) for v, _ in estimate.params.values()), name
+            status = list(estimate.status)
+            if status != ["ok"]:
+                assert "ok" not in status and len(estimate.status_messages) >= len(status)
+                assert all(m.strip() for m in estimate.status_messages), name
+            score = score_estimate(estimate, recording, system)
+            finals.append(score["final_position_error_cm"])
+            baselines.append(score["baseline"]["final_position_error_cm"])
+            if finals[-1] > GROSS_CM:
+                assert status != ["ok"], (name, finals[-1])
+    assert len(_fit_programs(compiled)) <= len(settings), (compiled, settings)
+    assert len(finals) == 8
+    assert np.median(finals) < POSITION_TOL, (finals, baselines)
 
 
 def _one_error_line(capsys):
