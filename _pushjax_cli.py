@@ -33,6 +33,12 @@ FAST_COMPILE_FLAG = "--xla_cpu_use_fusion_emitters=false"
 #: The `jaxlib` releases (major.minor) where the flag was checked to exist: XLA aborts
 #: the process on a flag it does not know, so it is not set for any other release.
 CHECKED_JAXLIB = ("0.10",)
+#: XLA's backend (LLVM) optimisation level 0, for runs that are nearly all compiling and
+#: whose numbers are not the point (the benchmarks' quick modes, the test suite's
+#: subprocesses that check distribution or caching): the same programs (the HLO), their
+#: machine code unoptimised, so they compile in about 0.6x the time and run slower.
+#: Never set by the console script.
+QUICK_COMPILE_FLAG = "--xla_backend_optimization_level=0"
 
 
 def configure_xla() -> bool:

@@ -67,8 +67,10 @@ BENCHMARKS = (
 #: code paths are; the machine code is unoptimised: it compiles faster and runs
 #: slower, and round-off may differ. Measured on 2 cores (run_quick --jobs 2, e0b1996):
 #: 271 s wall, 531 CPU-s at the default level with the tests' compile cache; 208 s,
-#: 399 CPU-s at level 0 from an empty cache; every benchmark passed both ways.
-QUICK_COMPILE_FLAG = "--xla_backend_optimization_level=0"
+#: 399 CPU-s at level 0 from an empty cache; every benchmark passed both ways. The
+#: flag is `_pushjax_cli.QUICK_COMPILE_FLAG`.
+sys.path.insert(0, str(ROOT))
+from _pushjax_cli import QUICK_COMPILE_FLAG  # noqa: E402
 
 
 def _run_one(name: str, out: Path, env: dict, args) -> tuple:
@@ -133,7 +135,6 @@ def main(argv=None) -> int:
     cache = Path(args.cache) if args.cache else Path(tempfile.mkdtemp(prefix="pushjax-jax-cache-"))
     if not args.cache:
         temporary.append(cache)
-    sys.path.insert(0, str(ROOT))
     import _pushjax_cli
 
     _pushjax_cli.configure_xla()  # sets XLA_FLAGS in this environment, inherited below
