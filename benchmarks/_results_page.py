@@ -1,8 +1,10 @@
 """Write a benchmark's results as a Markdown page of the documentation site.
 
 Each benchmark script calls `write_page` at its end. The page goes to
-`docs/results/<name>.md` (not committed; `mkdocs build` lists the pages present), with
-the machine that produced it named: CPU model, core count, JAX device kind, date.
+`docs/results/<name>.md`, with the machine and the code that produced it named: CPU
+model, core count, JAX device kind, date, and the git commit (`commit`). The pages are
+committed when regenerated, never edited by hand; `mkdocs build` lists the pages
+present.
 """
 
 from __future__ import annotations
@@ -11,11 +13,34 @@ import datetime
 import os
 import platform
 import shlex
+import subprocess
 import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-RESULTS = Path(__file__).resolve().parents[1] / "docs" / "results"
+ROOT = Path(__file__).resolve().parents[1]
+RESULTS = ROOT / "docs" / "results"
+#: What a result depends on: a change here that is not committed makes the page name
+#: its commit "with uncommitted changes" (the results pages themselves do not count).
+CODE_PATHS = ("pushjax", "benchmarks", "_pushjax_cli.py", "pyproject.toml", "constraints.txt")
+
+
+def commit() -> str:
+    """The checkout's commit (`git rev-parse --short=12 HEAD`), followed by "with
+    uncommitted changes" when `CODE_PATHS` differ from it; "unknown" outside git."""
+
+    def git(*args: str) -> str:
+        done = subprocess.run(
+            ["git", "-C", str(ROOT), *args], capture_output=True, text=True, check=True
+        )
+        return done.stdout.strip()
+
+    try:
+        head = git("rev-parse", "--short=12", "HEAD")
+        dirty = git("status", "--porcelain", "--untracked-files=no", "--", *CODE_PATHS)
+    except (OSError, subprocess.CalledProcessError):
+        return "unknown"
+    return f"{head} with uncommitted changes" if dirty else head
 
 
 def cpu_model() -> str:
@@ -44,6 +69,7 @@ def machine() -> dict[str, str]:
         "device": f"{len(devices)} × {', '.join(kinds)} ({jax.default_backend()})",
         "date": datetime.datetime.now().astimezone().strftime("%Y-%m-%d %H:%M %Z"),
         "load": "" if load is None else ", ".join(f"{x:.1f}" for x in load),
+        "commit": commit(),
         "software": (
             f"pushjax {pushjax.__version__}, jax {jax.__version__}, "
             f"Python {platform.python_version()}"
@@ -97,6 +123,7 @@ def write_page(
         f"benchmark: {name}",
         f"date: {_yaml(info['date'])}",
         f"machine: {_yaml(short)}",
+        f"commit: {_yaml(info.get('commit', 'unknown'))}",
         "---",
         "",
         f"# {title}",
@@ -108,6 +135,7 @@ def write_page(
             [
                 ["command", f"`{command}`"],
                 ["date", info["date"]],
+                ["commit", info.get("commit", "unknown")],
                 ["CPU", info["cpu"]],
                 ["cores", info["cores"]],
                 ["JAX devices", info["device"]],

@@ -7,8 +7,8 @@
 - `examples/index.md` and the notebooks of `notebooks/`, rendered by mkdocs-jupyter
   (at `notebooks/<name>/` in the site);
 - `results/index.md`: the results pages that the benchmark scripts wrote to
-  `docs/results/<name>.md` (not committed), or, for a benchmark that has not been
-  run here, the command that writes its page.
+  `docs/results/<name>.md` (committed when regenerated), or, for a benchmark whose
+  page is missing, the command that writes it.
 
 The nav entries `api/index.md`, `examples/index.md` and `results/index.md` of
 `mkdocs.yml` become sections holding the generated pages.
@@ -211,9 +211,10 @@ def results_index() -> str:
         "# Results",
         "",
         "These pages are written by the benchmark scripts in `benchmarks/`, on the machine",
-        "that ran them: each names its CPU, core count, JAX device and date. They are not",
-        "committed; a build shows the pages present in `docs/results/` and, for the others,",
-        "the command that writes them. Timings on a shared machine are upper bounds.",
+        "that ran them: each names its CPU, core count, JAX device, date and commit. They",
+        "are committed when regenerated, never edited by hand; for a benchmark without a",
+        "page the table gives the command that writes it. Timings on a shared machine are",
+        "upper bounds.",
         "",
         "| benchmark | what it measures | page |",
         "|---|---|---|",
@@ -224,6 +225,8 @@ def results_index() -> str:
             meta = _front_matter(RESULTS / f"{name}.md")
             when = meta.get("date", "")
             machine = meta.get("machine", "")
+            commit = meta.get("commit", "")
+            machine = f"{machine}, commit {commit}" if machine and commit else machine
             cell = f"[{when}]({name}.md) ({machine})" if machine else f"[{when or name}]({name}.md)"
         else:
             cell = f"not generated: `python benchmarks/{name}.py`"
