@@ -162,7 +162,7 @@ def test_add_xla_flag_appends_once_and_leaves_a_users_setting(monkeypatch):
 
     import _pushjax_cli
 
-    flag = "--xla_backend_optimization_level=0"  # run_quick.QUICK_COMPILE_FLAG
+    flag = _pushjax_cli.QUICK_COMPILE_FLAG  # "--xla_backend_optimization_level=0"
     monkeypatch.setattr(importlib.metadata, "version", lambda name: "0.10.2")
     monkeypatch.setenv("XLA_FLAGS", "--xla_cpu_use_fusion_emitters=false")
     assert _pushjax_cli.add_xla_flag(flag)

@@ -144,5 +144,7 @@ def test_configured_paths_exist():
     unmatched = [glob for glob in ignores if not fnmatch.filter(files, glob)]
     rules = (ROOT / ".gitignore").read_text().splitlines()
     reincluded = [r[1:] for r in rules if r.startswith("!")]
-    unmatched += [f"!{glob}" for glob in reincluded if not fnmatch.filter(files, glob)]
+    # `/x` is anchored at the root, `x/` a folder: a file under it must exist.
+    patterns = {glob: glob.lstrip("/") + ("*" if glob.endswith("/") else "") for glob in reincluded}
+    unmatched += [f"!{glob}" for glob, p in patterns.items() if not fnmatch.filter(files, p)]
     assert not unmatched, f"match no file: {', '.join(unmatched)}"
