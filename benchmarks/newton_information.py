@@ -56,13 +56,13 @@ def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--noise", type=float, default=0.5, help="sensor noise, degrees")
     p.add_argument("--windows", help="window lengths, s (default 0.05,0.1,0.3)")
-    p.add_argument("--u0", help="initial contacts, cm (default 1.0,-2.0,2.5)")
+    p.add_argument("--u0", help="initial contacts, cm (default 1.0,-2.0,2.0)")
     p.add_argument("--contacts", help="default frictionless,rolling")
     p.add_argument("--start", type=float, default=0.2, help="a later window start, s")
     p.add_argument("--out", help="output directory (default results/bench_newton)")
     add_quick(p, "frictionless, one 0.05 s window, u0 = 1 cm")
     args = p.parse_args(argv)
-    full = {"windows": "0.05,0.1,0.3", "u0": "1.0,-2.0,2.5", "contacts": "frictionless,rolling"}
+    full = {"windows": "0.05,0.1,0.3", "u0": "1.0,-2.0,2.0", "contacts": "frictionless,rolling"}
     quick = {"windows": "0.05", "u0": "1.0", "contacts": "frictionless"}
     for key, value in (quick if args.quick else full).items():
         if getattr(args, key) is None:
