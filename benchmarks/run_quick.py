@@ -16,7 +16,7 @@ results page under `DIR/NAME` (default: a temporary directory), never to
 `docs/results/`.
 
 `--optimize quick` (the default) compiles with XLA's backend optimisation level 0
-(`QUICK_COMPILE_FLAG`): the same programs, compiled faster, run slower; `--optimize
+(`_pushjax_cli.QUICK_COMPILE_FLAG`): the same programs, compiled faster, run slower; `--optimize
 default` keeps XLA's own level, as the full runs do.
 
 `--jobs N` runs N of them at once (CI: 2, one per core; nearly all of a quick run is
@@ -70,7 +70,7 @@ BENCHMARKS = (
 #: 399 CPU-s at level 0 from an empty cache; every benchmark passed both ways. The
 #: flag is `_pushjax_cli.QUICK_COMPILE_FLAG`.
 sys.path.insert(0, str(ROOT))
-from _pushjax_cli import QUICK_COMPILE_FLAG  # noqa: E402
+import _pushjax_cli  # noqa: E402
 
 
 def _run_one(name: str, out: Path, env: dict, args) -> tuple:
@@ -109,7 +109,7 @@ def main(argv=None) -> int:
         choices=("quick", "default"),
         default="quick",
         help="quick (default): compile with XLA's backend optimisation level 0 "
-        f"({QUICK_COMPILE_FLAG}); default: XLA's own level, as the full runs",
+        f"({_pushjax_cli.QUICK_COMPILE_FLAG}); default: XLA's own level, as the full runs",
     )
     args = p.parse_args(argv)
     names = [n for n in args.only.split(",") if n] or list(BENCHMARKS)
@@ -135,12 +135,10 @@ def main(argv=None) -> int:
     cache = Path(args.cache) if args.cache else Path(tempfile.mkdtemp(prefix="pushjax-jax-cache-"))
     if not args.cache:
         temporary.append(cache)
-    import _pushjax_cli
-
     _pushjax_cli.configure_xla()  # sets XLA_FLAGS in this environment, inherited below
     if args.optimize == "quick":
         # Unless XLA_FLAGS sets a level already; only on the checked jaxlib releases.
-        _pushjax_cli.add_xla_flag(QUICK_COMPILE_FLAG)
+        _pushjax_cli.add_xla_flag(_pushjax_cli.QUICK_COMPILE_FLAG)
     env = {
         **os.environ,
         "EQX_ON_ERROR": "nan",

@@ -29,7 +29,7 @@ import pytest
 
 import pushjax
 from pushjax._cli import main
-from pushjax._cli._estimate import PAD
+from pushjax._cli._estimate import _padded as _cli_samples
 from pushjax._estimators._mle import MLEEstimator
 from pushjax._estimators._mle._model import _robust
 from pushjax._estimators._mle._parameters import _rest_state
@@ -349,7 +349,7 @@ def test_edge_bank_on_other_edges(tmp_path, known_edge, edge, u0):
     options = dict(edge="auto", fit=("u0", "mu", "bias"), loss="huber")
     problem = prepare_recording(scenario_system, recording, **options)
     # The CLI's padding (`_estimate.PAD`), so that the window matches `known_edge`'s.
-    size = PAD * -(-(problem.window[1] - problem.window[0] + 1) // PAD)
+    size = _cli_samples(problem.window)
     problem = prepare_recording(scenario_system, recording, num_samples=size, **options)
     with _compiled_programs() as compiled:
         estimate = fit_recording(problem, refit_noise=False)
@@ -386,7 +386,7 @@ def _fit_file(path, **options):
     recording = mitpush_recording(pushjax.read_mitpush(path), system)
     options = dict(fit=("u0", "mu", "bias"), loss="huber") | options
     problem = prepare_recording(system, recording, **options)
-    size = PAD * -(-(problem.window[1] - problem.window[0] + 1) // PAD)
+    size = _cli_samples(problem.window)
     problem = prepare_recording(system, recording, num_samples=size, **options)
     return problem, fit_recording(problem)
 
@@ -624,7 +624,7 @@ def test_shared_mismatched_recordings(mit, known_edge):
     options = dict(fit=("u0", "mu", "bias"), loss="huber")
     window = prepare_recording(known, mitpush_recording(pushjax.read_mitpush(path), known),
                                **options).window  # fmt: skip
-    size = PAD * -(-(window[1] - window[0] + 1) // PAD)
+    size = _cli_samples(window)
     finals, baselines, settings = [], [], set()
     with _compiled_programs() as compiled:
         for entry in files:

@@ -480,6 +480,7 @@ def _padded(x: np.ndarray) -> np.ndarray:
 
 
 def _padded_push(push: Push) -> Push:
+    """`push` padded (`pad_push`) to at least `SEGMENTS` segments."""
     return pad_push(push, max(SEGMENTS, int(push.durations.shape[0])))
 
 
