@@ -33,12 +33,16 @@ FAST_COMPILE_FLAG = "--xla_cpu_use_fusion_emitters=false"
 #: The `jaxlib` releases (major.minor) where the flag was checked to exist: XLA aborts
 #: the process on a flag it does not know, so it is not set for any other release.
 CHECKED_JAXLIB = ("0.10",)
-#: XLA's backend (LLVM) optimisation level 0, for runs that are nearly all compiling and
-#: whose numbers are not the point (the benchmarks' quick modes, the test suite's
-#: subprocesses that check distribution or caching): the same programs (the HLO), their
-#: machine code unoptimised, so they compile in about 0.6x the time and run slower.
-#: Never set by the console script.
-QUICK_COMPILE_FLAG = "--xla_backend_optimization_level=0"
+#: JAX's switch for runs that are nearly all compiling and whose numbers are not the
+#: point (the benchmarks' quick modes, the test suite's subprocesses, kernels and
+#: behaviour-only files): `jax_disable_most_optimizations`, XLA's backend (LLVM)
+#: optimisation level 0 with its expensive passes off. The same programs (the HLO),
+#: their machine code unoptimised: they compile in about 0.6x the time and run slower.
+#: An environment variable, so that it reaches subprocesses, and JAX's own, so that it
+#: works with any `jaxlib`; in a running process `jax.config.update(
+#: "jax_disable_most_optimizations", True)` does the same. Never set by the console
+#: script.
+QUICK_COMPILE_ENV = {"JAX_DISABLE_MOST_OPTIMIZATIONS": "1"}
 
 
 def configure_xla() -> bool:
@@ -58,7 +62,7 @@ def add_xla_flag(flag: str) -> bool:
     """Append `flag` (`--name=value`) to `XLA_FLAGS`, before JAX starts, and say if it
     did: not when `XLA_FLAGS` names the flag already (the user's choice wins), nor when
     the installed `jaxlib` is not one of `CHECKED_JAXLIB` (XLA aborts the process on a
-    flag it does not know). Used by `configure_xla` and `benchmarks/run_quick.py`."""
+    flag it does not know). Used by `configure_xla`."""
     flags = os.environ.get("XLA_FLAGS", "")
     if flag.split("=", 1)[0].lstrip("-") in flags or not jaxlib_checked():
         return False

@@ -15,9 +15,12 @@ programs two benchmarks share compile once. A quick run writes its outputs and i
 results page under `DIR/NAME` (default: a temporary directory), never to
 `docs/results/`.
 
-`--optimize quick` (the default) compiles with XLA's backend optimisation level 0
-(`_pushjax_cli.QUICK_COMPILE_FLAG`): the same programs, compiled faster, run slower; `--optimize
-default` keeps XLA's own level, as the full runs do.
+`--optimize quick` (the default) compiles with most of XLA's optimisations off
+(`_pushjax_cli.QUICK_COMPILE_ENV`, JAX's `jax_disable_most_optimizations`): the same
+programs, compiled faster, run slower, and the same compiled programs as the test files
+that compile that way (`tests/conftest.py`, `QUICK_COMPILE_FILES`), so with the tests'
+cache (`--cache`, as CI runs it) a program both use is loaded, not compiled again;
+`--optimize default` keeps XLA's own level, as the full runs do.
 
 `--jobs N` runs N of them at once (CI: 2, one per core; nearly all of a quick run is
 XLA compiling on one thread). Prints each benchmark's wall time, CPU time (its own
@@ -62,13 +65,11 @@ BENCHMARKS = (
 )
 
 
-#: XLA's backend (LLVM) optimisation level 0 for quick runs: a quick run is nearly all
-#: compiling, and its numbers mean nothing. The programs (the HLO) are the same, so the
-#: code paths are; the machine code is unoptimised: it compiles faster and runs
-#: slower, and round-off may differ. Measured on 2 cores (run_quick --jobs 2, e0b1996):
-#: 271 s wall, 531 CPU-s at the default level with the tests' compile cache; 208 s,
-#: 399 CPU-s at level 0 from an empty cache; every benchmark passed both ways. The
-#: flag is `_pushjax_cli.QUICK_COMPILE_FLAG`.
+#: Quick runs compile with most of XLA's optimisations off
+#: (`_pushjax_cli.QUICK_COMPILE_ENV`): a quick run is nearly all compiling, and its
+#: numbers mean nothing. The programs (the HLO) are the same, so the code paths are;
+#: the machine code is unoptimised: it compiles faster and runs slower, and round-off
+#: may differ. Every benchmark passes both ways (`--optimize default`).
 sys.path.insert(0, str(ROOT))
 import _pushjax_cli  # noqa: E402
 
@@ -108,8 +109,8 @@ def main(argv=None) -> int:
         "--optimize",
         choices=("quick", "default"),
         default="quick",
-        help="quick (default): compile with XLA's backend optimisation level 0 "
-        f"({_pushjax_cli.QUICK_COMPILE_FLAG}); default: XLA's own level, as the full runs",
+        help="quick (default): compile with most of XLA's optimisations off "
+        f"({_pushjax_cli.QUICK_COMPILE_ENV}); default: XLA's own level, as the full runs",
     )
     args = p.parse_args(argv)
     names = [n for n in args.only.split(",") if n] or list(BENCHMARKS)
@@ -136,9 +137,6 @@ def main(argv=None) -> int:
     if not args.cache:
         temporary.append(cache)
     _pushjax_cli.configure_xla()  # sets XLA_FLAGS in this environment, inherited below
-    if args.optimize == "quick":
-        # Unless XLA_FLAGS sets a level already; only on the checked jaxlib releases.
-        _pushjax_cli.add_xla_flag(_pushjax_cli.QUICK_COMPILE_FLAG)
     env = {
         **os.environ,
         "EQX_ON_ERROR": "nan",
@@ -148,9 +146,13 @@ def main(argv=None) -> int:
         "PYTHONUNBUFFERED": "1",
     }
     env.pop("PUSHJAX_NO_CACHE", None)
+    if args.optimize == "quick":
+        for name, value in _pushjax_cli.QUICK_COMPILE_ENV.items():
+            env.setdefault(name, value)  # unless the environment chose already
     print(
         f"quick benchmarks: {', '.join(names)}; outputs in {out}, compile cache {cache}, "
-        f"XLA_FLAGS {env.get('XLA_FLAGS', '')!r}",
+        f"XLA_FLAGS {env.get('XLA_FLAGS', '')!r}, "
+        f"JAX_DISABLE_MOST_OPTIMIZATIONS={env.get('JAX_DISABLE_MOST_OPTIMIZATIONS', '')!r}",
         flush=True,
     )
     results = []

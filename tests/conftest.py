@@ -111,40 +111,42 @@ def pytest_configure(config):
         _prune_cache(_CACHE_DIR, _MAX_CACHE_BYTES)
 
 
-#: Seconds each of the slowest files took (summed test time, a cold `pytest -n 2` of
-#: e0b1996 on 2 cores, per-test times from a `jax.monitoring` plugin): the files are
-#: collected in this order, longest first, and xdist (`--dist=loadfile
+#: Seconds each of the slowest files took (summed test time, a cold `pytest -n 2` on 2
+#: cores with `QUICK_COMPILE_FILES`, per-test times from a `jax.monitoring` plugin): the
+#: files are collected in this order, longest first, and xdist (`--dist=loadfile
 #: --no-loadscope-reorder`) hands them out in that order, so that no worker is left
-#: running a long file alone at the end. Files not listed (under 15 s) follow in name
+#: running a long file alone at the end. Files not listed (under 10 s) follow in name
 #: order. Approximate: only the order matters.
 FILE_SECONDS = {
-    "test_estimate.py": 160,  # 101 at e0b1996, and ~60 s more for the shared recordings
-    "test_mle_online.py": 149,
-    "test_mle.py": 144,
+    "test_estimate.py": 160,  # 143, and ~15 s more for the support pressure's refits
+    "test_mle.py": 157,
     "test_newton.py": 111,
-    "test_notebooks.py": 104,
-    "test_simulate_batch.py": 99,
-    "test_table1.py": 70,
-    "test_table1_estimators.py": 61,
-    "test_support_pressure.py": 52,
-    "test_calibration.py": 52,
-    "test_gho.py": 51,
-    "test_compile_cache.py": 50,
-    "test_friction_jet.py": 47,
-    "test_mle_options.py": 46,
-    "test_ekf.py": 46,
-    "test_polygon_search.py": 45,
-    "test_grid_simulation.py": 44,
-    "test_sensor_trial.py": 36,
-    "test_observability.py": 36,
-    "test_distributed.py": 31,
-    "test_calibration_cli.py": 24,
-    "test_force_sensor.py": 23,
-    "test_scenario_cli.py": 20,
-    "test_mitpush.py": 20,
-    "test_simulate_regressions.py": 19,
-    "test_friction.py": 17,
+    "test_mle_online.py": 107,
+    "test_notebooks.py": 75,
+    "test_simulate_batch.py": 58,
+    "test_table1.py": 52,
+    "test_support_pressure.py": 51,
+    "test_table1_estimators.py": 51,
+    "test_friction_jet.py": 49,
+    "test_gho.py": 44,
+    "test_calibration.py": 41,
+    "test_observability.py": 40,
+    "test_compile_cache.py": 40,
+    "test_ekf.py": 39,
+    "test_sensor_trial.py": 38,
+    "test_grid_simulation.py": 31,
+    "test_calibration_cli.py": 30,
+    "test_polygon_search.py": 28,
+    "test_mle_options.py": 25,
+    "test_distributed.py": 23,
+    "test_friction.py": 18,
+    "test_simulate_regressions.py": 17,
     "test_maximal_coordinates.py": 16,
+    "test_scenario_cli.py": 15,
+    "test_force_sensor.py": 15,
+    "test_plotting.py": 14,
+    "test_hypothesis_profile.py": 11,
+    "test_mode_switching.py": 10,
 }
 
 
@@ -153,8 +155,54 @@ def pytest_collection_modifyitems(config, items):
     items.sort(key=lambda item: -FILE_SECONDS.get(item.path.name, 0))
 
 
+#: Test files whose programs XLA compiles with most optimisations off
+#: (`jax_disable_most_optimizations`: LLVM level 0, no expensive passes): the same
+#: programs (the same HLO, so the same code paths and the same arithmetic, up to
+#: round-off from instruction selection and fused multiply-adds), compiled about 40 %
+#: faster and run slower. These files check behaviour, statuses, shapes and
+#: statistics, with tolerances far above round-off, and nearly all of their time is
+#: compiling. Every other file runs the machine code users' programs run (XLA's
+#: default level): those that check the model's numerics to round-off (support
+#: friction and its jets, geometry, the observability fields, the maximal-coordinate
+#: reference, mode switching, bit-for-bit identities), and those whose fits run long
+#: enough that optimised code pays for its compiling (`test_estimate.py`,
+#: `test_mle.py`). A new file starts at the default level. Measured at level 0 for
+#: every file (a cold `pytest -n 2`): three round-off tests failed
+#: (`test_support_pressure.py` twice, `test_observability.py`), none in these files.
+QUICK_COMPILE_FILES = frozenset(
+    {
+        "test_calibration.py",
+        "test_calibration_cli.py",
+        "test_cli_errors.py",
+        "test_ekf.py",
+        "test_force_sensor.py",
+        "test_gho.py",
+        "test_grid_simulation.py",
+        "test_mitpush.py",
+        "test_mle_online.py",
+        "test_mle_options.py",
+        "test_newton.py",
+        "test_observability_cli.py",
+        "test_plotting.py",
+        "test_polygon_search.py",
+        "test_recording.py",
+        "test_recording_checks.py",
+        "test_recording_io.py",
+        "test_scenario_cli.py",
+        "test_sensor_trial.py",
+        "test_simulate_batch.py",
+        "test_table1.py",
+        "test_table1_estimators.py",
+    }
+)
+
+
 @pytest.fixture(scope="module", autouse=True)
-def _release_compiled_programs():
+def _release_compiled_programs(request):
+    """Each module's XLA optimisation (`QUICK_COMPILE_FILES`); after it, the in-memory
+    caches are emptied, so no module runs a program compiled at another level (the
+    persistent cache keys the level: its entries never mix)."""
+    jax.config.update("jax_disable_most_optimizations", request.path.name in QUICK_COMPILE_FILES)
     yield
     jax.clear_caches()
     gc.collect()

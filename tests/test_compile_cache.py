@@ -155,14 +155,14 @@ def test_configure_xla_adds_the_flag_once_and_leaves_a_users_choice(monkeypatch)
 
 
 def test_add_xla_flag_appends_once_and_leaves_a_users_setting(monkeypatch):
-    """`add_xla_flag` (`configure_xla`'s and `benchmarks/run_quick.py`'s): appended
+    """`add_xla_flag` (`configure_xla`'s): appended
     after the user's flags, once; never over the user's own value of the same flag,
     nor on a jaxlib where the flags were not checked."""
     import importlib.metadata
 
     import _pushjax_cli
 
-    flag = _pushjax_cli.QUICK_COMPILE_FLAG  # "--xla_backend_optimization_level=0"
+    flag = "--xla_backend_optimization_level=0"
     monkeypatch.setattr(importlib.metadata, "version", lambda name: "0.10.2")
     monkeypatch.setenv("XLA_FLAGS", "--xla_cpu_use_fusion_emitters=false")
     assert _pushjax_cli.add_xla_flag(flag)

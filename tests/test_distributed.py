@@ -21,7 +21,7 @@ import sys
 
 import jax
 import pytest
-from _pushjax_cli import QUICK_COMPILE_FLAG
+from _pushjax_cli import QUICK_COMPILE_ENV
 
 from pushjax._cli import main
 
@@ -39,11 +39,11 @@ def _free_port() -> int:
 def _env() -> dict:
     # JAX warns that proxy variables can hang jax.distributed; --devices sets the
     # device count; no compile cache (~/.cache stays as it is); EQX_ON_ERROR as the
-    # `pushjax` console script sets it. The three processes compile at XLA's backend
-    # optimisation level 0 (`_pushjax_cli.QUICK_COMPILE_FLAG`): nearly all of their
-    # time is compiling, and they are compared with each other, all at one level.
+    # `pushjax` console script sets it. The three processes compile with most of XLA's
+    # optimisations off (`_pushjax_cli.QUICK_COMPILE_ENV`): nearly all of their time
+    # is compiling, and they are compared with each other, all at one level.
     env = {k: v for k, v in os.environ.items() if "proxy" not in k.lower()}
-    env["XLA_FLAGS"] = QUICK_COMPILE_FLAG
+    env.update(QUICK_COMPILE_ENV)
     env.update(PUSHJAX_NO_CACHE="1", EQX_ON_ERROR="nan")
     return env
 

@@ -8,7 +8,10 @@ fails the test with the cell's traceback. The kernel gets the environment withou
 runtime checks raise, their default), as in a Jupyter session, so matplotlib uses the
 kernel's inline backend: a library that selected a backend itself would lose the
 figures, and a cell that also returned its Figure would show it twice. Marked slow
-(each kernel compiles its own simulations), but part of the default run.
+(each kernel compiles its own simulations), but part of the default run. The kernels
+compile with most of XLA's optimisations off (`_pushjax_cli.QUICK_COMPILE_ENV`, as the
+files in `conftest.QUICK_COMPILE_FILES`): the notebooks check that every cell
+runs and draws, not round-off, and nearly all of their time is compiling.
 """
 
 import os
@@ -18,6 +21,8 @@ from pathlib import Path
 import nbformat
 import pytest
 from nbclient import NotebookClient
+
+from _pushjax_cli import QUICK_COMPILE_ENV
 
 NOTEBOOKS = sorted((Path(__file__).parent.parent / "notebooks").glob("*.ipynb"))
 TIMEOUT_S = 900  # per cell
@@ -42,6 +47,7 @@ def test_notebook_runs(path):
     # Equinox's default runtime checks (`raise`), as in a user's kernel: the rest of the
     # suite runs with `EQX_ON_ERROR=nan` (conftest.py).
     env = {k: v for k, v in os.environ.items() if k not in ("MPLBACKEND", "EQX_ON_ERROR")}
+    env.update(QUICK_COMPILE_ENV)
     client.execute(env=env)  # raises CellExecutionError on the first failing cell
     for k, cell in enumerate(notebook.cells):
         if cell.cell_type == "code":
