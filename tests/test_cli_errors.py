@@ -257,6 +257,9 @@ LIBRARY_CASES = {
     "estimate_recording": lambda: pushjax.prepare_recording(
         _system(), pushjax.PushRecording(*([None] * 4)), fit=("friction",)
     ),
+    "estimate_pressure_std": lambda: pushjax.prepare_recording(
+        _system(), pushjax.PushRecording(*([None] * 4)), pressure_std=2.0
+    ),
 }
 
 

@@ -17,11 +17,13 @@ recordings come at other sample rates, and compile one program for each.
 """
 
 import contextlib
+import dataclasses
 import io
 import json
 import math
 from pathlib import Path
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -35,6 +37,7 @@ from pushjax._estimators._mle._model import _robust
 from pushjax._estimators._mle._parameters import _rest_state
 from pushjax._experiments._recording_checks import MISMATCH_TAU
 from pushjax._experiments._recorded_push import (
+    PRESSURE_STD,
     fit_recording,
     mitpush_recording,
     prepare_recording,
@@ -209,7 +212,7 @@ def test_known_edge_outputs_and_scores(mit, known_edge):
     assert _fit_programs(compiled), compiled
     result = json.loads((out / "estimate.json").read_text())
     for key in ("edge", "edge_probabilities", "u0", "u0_stderr", "params", "final_pose", "loss",
-                "samples_used", "status", "score"):  # fmt: skip
+                "samples_used", "status", "score", "pressure_shift"):  # fmt: skip
         assert key in result
     assert result["edge"] == 0 and result["edge_probabilities"] is None
     # `ok`: the recording is pushjax's own model with what the fit models (bias, white
@@ -238,14 +241,16 @@ def test_known_edge_outputs_and_scores(mit, known_edge):
     dth = np.degrees(np.abs(rows["theta"] - true_path[:, 2]))
     assert dp[-1] < POSITION_TOL and dth[-1] < YAW_TOL_DEG, (dp[-1], dth[-1])
     assert np.max(dp) < POSITION_TOL, np.max(dp)
-    # The friction and the bias, in their white-noise standard errors (the reported
-    # ones divided by the correlation's inflation, sqrt τ; the bias's from the still
-    # samples' mean, ~5000 / √50 ≈ 700 dyn).
+    # The friction and the bias, in their white-noise standard errors: the reported ones
+    # less the unfitted pressure's consider term (in quadrature; the recording's
+    # pressure is the scenario's, uniform) and divided by the correlation's inflation,
+    # sqrt τ (the bias's from the still samples' mean, ~5000 / √50 ≈ 700 dyn).
     inflation = result["stderr_inflation"]
     assert inflation == pytest.approx(math.sqrt(max(1.0, result["residual_tau"])), rel=1e-12)
+    shift = result["pressure_shift"]["params"]
     for name, true in (("mu", MU), ("bias_x", BIAS[0]), ("bias_y", BIAS[1])):
-        value = result["params"][name]["value"]
-        se = result["params"][name]["stderr"] / inflation
+        value, reported = result["params"][name]["value"], result["params"][name]["stderr"]
+        se = math.sqrt(reported**2 - shift[name] ** 2) / inflation
         assert 0 < se and abs(value - true) < K_SE * se, (name, value, se)
     # u0: the score's truth is the contact from the motion capture at the window's first
     # sample; the simulation's u there differs by the pose noise projected on the edge,
@@ -262,8 +267,10 @@ def test_known_edge_outputs_and_scores(mit, known_edge):
     first = int(np.flatnonzero(seen := _seen(rows["t"] - truth.t0_unix))[0])
     assert abs(score["u0_error_cm"] - abs(rows["u"][first] - score["true_u0_cm"])) < 1e-9
     # The fit's u0 against the simulation's contact at the window's start, in K_SE of
-    # its standard error.
-    assert abs(result["u0"] - u_first) < K_SE * result["u0_stderr"], (result["u0"], u_first)
+    # its standard error less the pressure's consider term (the file's is the
+    # scenario's).
+    se_u0 = math.sqrt(result["u0_stderr"] ** 2 - result["pressure_shift"]["params"]["u0"] ** 2)
+    assert abs(result["u0"] - u_first) < K_SE * se_u0, (result["u0"], u_first, se_u0)
     # The score block (against the noisy motion capture ε) agrees with the simulation's
     # errors d: |‖d + ε‖ - ‖d‖| <= ‖ε‖ (triangle inequality), and the RMS over samples
     # likewise within rms ε (Minkowski). Isotropic 2D noise of σ = 0.05 cm: ‖ε‖ > 5σ
@@ -417,6 +424,54 @@ def test_long_rests_change_nothing(mit, tmp_path, known_edge):
     assert np.allclose(e8.t, plain.t, rtol=0, atol=1e-6)
     dp = np.hypot(*(e8.final_pose[:2] - plain.final_pose[:2]))
     assert dp < 0.1 * POSITION_TOL, dp
+
+
+def test_unfitted_pressure_widens_every_standard_error_by_its_shift(mit, known_edge):
+    """The support pressure β as a consider parameter (`fit_recording`, step 7): with
+    `pressure_std` σ_β its consider term is the shift of each estimate when β moves
+    by σ_β, here from the scenario's 0 to σ_β = 1/√12 (`PRESSURE_STD`). Checked
+    against two plain fits (`pressure_std=0`), at β = 0 and at a scenario with β = σ_β
+    (their own restart grids; the second with the first's noise model, as the consider
+    fit keeps it): the shift of u₀, μ, the bias and the final pose equals
+    the difference of the two, to the fits' convergence (1e-3 of a standard error); each
+    standard error is the plain one and the shift in quadrature (the same residuals,
+    so the same inflation); and no fit program is compiled (β is an array in the
+    program). A fit of β itself (`fit` with "pressure") has no consider term."""
+    _, _, path, _ = mit
+    with _compiled_programs() as compiled:
+        _, widened = _fit_file(path)
+        _, plain = _fit_file(path, pressure_std=0.0)
+        system = pushjax.PushSystem(
+            pushjax.Polygon(SQUARE), edge=0, finger_radius=R, support_mu=0.4, contact_mu=MU_C,
+            mass=MASS, support_pressure=PRESSURE_STD,
+        )  # fmt: skip
+        recording = mitpush_recording(pushjax.read_mitpush(path), system)
+        options = dict(fit=("u0", "mu", "bias"), loss="huber", pressure_std=0.0)
+        size = _cli_samples(prepare_recording(system, recording, **options).window)
+        problem = prepare_recording(system, recording, num_samples=size, **options)
+        # The noise model the consider fit keeps: the plain fit's, after its refit.
+        est = eqx.tree_at(lambda e: (e.force_noise, e.force_vibration), problem.estimator,
+                          (jnp.asarray(plain.force_noise), jnp.asarray(plain.force_vibration)))
+        moved = fit_recording(dataclasses.replace(problem, estimator=est), refit_noise=False)
+    assert not _fit_programs(compiled), compiled
+    assert plain.pressure_shift is None
+    shift = widened.pressure_shift
+    assert shift["std"] == PRESSURE_STD and shift["delta"] == PRESSURE_STD
+    assert widened.stderr_inflation == plain.stderr_inflation
+    for name, (value, se) in widened.params.items():
+        plain_value, plain_se = plain.params[name]
+        assert value == plain_value, name
+        difference = moved.params[name][0] - plain_value
+        assert abs(shift["params"][name] - difference) < 1e-3 * plain_se, name
+        assert se == pytest.approx(math.hypot(plain_se, shift["params"][name]), rel=1e-12)
+    d_final = moved.final_pose - plain.final_pose
+    assert np.allclose(shift["final_pose"], d_final, rtol=0, atol=1e-3 * plain.pose_std[-1])
+    assert np.allclose(widened.pose_std[-1], np.hypot(plain.pose_std[-1], shift["final_pose"]))
+    # The synthetic push turns the object (ω ≠ 0), so β moves u₀ by a visible amount.
+    assert abs(shift["params"]["u0"]) > 0.1 * plain.params["u0"][1]
+    recording = mitpush_recording(pushjax.read_mitpush(path), _system(mu=0.4))
+    fitted = prepare_recording(_system(mu=0.4), recording, fit=("u0", "mu", "bias", "pressure"))
+    assert fitted.pressure_std == 0.0
 
 
 def test_dropped_force_readings_are_a_short_window(mit, tmp_path, known_edge):
@@ -609,12 +664,14 @@ def test_shared_mismatched_recordings(mit, known_edge):
     2.2 cm). The window is padded to `known_edge`'s length, and one fit program serves
     every file of the same sample rate and substeps (its static settings; asserted).
 
-    Not asserted, because it does not hold yet (issue 26): an `ok` fit's initial pose
-    within what the injected mismatch explains. Of all 24, two `ok` fits start 1.4 cm
-    off (`i=0 s=0.303`, u₀ 6.7 standard errors away) and 11° off (`i=0 s=0.429`): the
-    simulator's uneven pressure turns the object differently from pushjax's model, the
-    fit moves the start to follow the force history, and its residuals then show
-    nothing amiss (τ ≈ 2). `benchmarks/estimate_mismatch.py` reports these counts."""
+    Not asserted, because it does not hold yet (issue 26): an `ok` fit's u₀ within a
+    few of its standard errors. The unfitted support pressure's consider term (step 7
+    of `fit_recording`) covers the two `ok` fits that start 1.4 cm off (`i=0 s=0.303`)
+    and 11° off (`i=0 s=0.429`): their u₀ errors, 1.4 and 1.5 cm, are within their
+    standard errors (1.7 cm). It does not cover the simulator's centre of pressure off
+    the centroid, which a symmetric pressure cannot mimic: here `i=1 s=0.138` is `ok`
+    with u₀ 0.51 cm off, 5.8 standard errors (0.088 cm).
+    `benchmarks/estimate_mismatch.py` reports these counts over all 24."""
     if not (SHARED / "truth.json").is_file():
         pytest.skip(f"no shared data at {SHARED}")
     files = json.loads((SHARED / "truth.json").read_text())["files"][::3]
@@ -711,6 +768,8 @@ def test_bad_options_exit_2(mit, capsys):
         (["--edge", "7"], "estimate.edge"),
         (["--edge", "x"], "--edge"),
         (["--sensor", str(scenario)], "--sensor"),
+        (["--pressure-std", "1.5"], "--pressure-std"),
+        (["--pressure-std", "-0.1"], "--pressure-std"),
     ):
         assert main(["estimate", str(scenario), str(path), *argv]) == 2
         assert expected in _one_error_line(capsys)

@@ -311,6 +311,7 @@ class _Estimate:
         self.status = status
         self.status_messages = () if messages is None else messages
         self.stderr_inflation, self.residual_tau, self.alternatives = 1.0, 0.5, ()
+        self.pressure_shift = None
 
 
 @pytest.fixture

@@ -45,8 +45,9 @@ def estimate_summary(estimate, score=None, file=None, repairs=None) -> dict:
     noise, `status` (its labels) and `status_messages` (one sentence per flag),
     `stderr_inflation` and `residual_tau` (the standard errors' widening for the
     residuals' correlation), `alternatives` (other contacts the data cannot rule out:
-    `u0`, `delta_cost`), the window, and `score` and `repairs` when given
-    (`repairs_summary`).
+    `u0`, `delta_cost`), `pressure_shift` (the unfitted support pressure's share of
+    the standard errors: `PushEstimate.pressure_shift`, or null), the window, and
+    `score` and `repairs` when given (`repairs_summary`).
     """
     params = {
         name: {"value": _finite(v), "stderr": _finite(se)}
@@ -77,6 +78,13 @@ def estimate_summary(estimate, score=None, file=None, repairs=None) -> dict:
     out["stderr_inflation"] = float(estimate.stderr_inflation)
     out["residual_tau"] = float(estimate.residual_tau)
     out["alternatives"] = [{"u0": u, "delta_cost": d} for u, d in estimate.alternatives]
+    shift = estimate.pressure_shift
+    out["pressure_shift"] = None if shift is None else {
+        "std": shift["std"],
+        "delta": shift["delta"],
+        "params": {name: _finite(d) for name, d in shift["params"].items()},
+        "final_pose": dict(zip(("x", "y", "theta"), map(_finite, shift["final_pose"]))),
+    }
     if score is not None:
         out["score"] = score
     if repairs is not None:
@@ -297,6 +305,12 @@ def _run(args) -> int:
     system = load_object(args.scenario)
     sensor = _sensor(args.sensor)
     options = dict(edge=edge, fit=fit, loss=ROBUST[args.robust], contact=args.contact)
+    if args.pressure_std is not None:
+        if not 0.0 <= args.pressure_std <= 1.0:
+            raise CLIError(
+                f"pushjax: error: --pressure-std: must be in [0, 1], got {args.pressure_std:g}"
+            )
+        options["pressure_std"] = args.pressure_std
     results, seen = [], {}
     for k, path in enumerate(Path(p) for p in args.recordings):
         summary = _estimate_one(path, k, args, system, sensor, options, seen, out)
@@ -347,6 +361,15 @@ def register(subparsers) -> None:
         help="unknowns besides u0 (default u0,mu,bias: the scenario's friction values are "
         "guesses); from "
         + ",".join(("u0", "s0", "mu", "mu_c", "pressure", "bias", "rotation", "gain")),
+    )
+    p.add_argument(
+        "--pressure-std",
+        type=float,
+        metavar="SIGMA",
+        help="the standard deviation of the scenario's support pressure (friction.pressure) "
+        "where --fit leaves it out: the fit is repeated with the pressure moved by SIGMA "
+        "and the shift is added to every standard error (default 1/sqrt(12) = 0.289: "
+        "anywhere in [0, 1]; 0: the pressure is known)",
     )
     p.add_argument(
         "--robust",

@@ -50,9 +50,21 @@ object (`PushRecording`; pushjax's CSV or an MIT Push file, converted by the CLI
    the contact state and the centroid velocity along the window, with standard
    errors (delta method on the Laplace covariance).
 6. **The checks** (`_recording_checks`): the standard errors are widened by the
-   residuals' correlation in time, and the status flags what the fit cannot vouch
+   residuals' correlation in time and by what the fit does not know (step 7), and the
+   status flags what the fit cannot vouch
    for (`not_identified`, `model_mismatch`, `short_window`, `left_contact`,
    `ambiguous`), each with a sentence; `ok` only when none fired.
+7. **What the fit does not know.** Unless the support pressure β is fitted, the
+   scenario's β is a guess with standard deviation `pressure_std` (default
+   `PRESSURE_STD`: anywhere in [0, 1]). The fit is repeated with β moved by
+   $\delta = \pm$`pressure_std` (towards the middle of its range), started from the
+   first fit's state, and the shift of every estimate, $\Delta\hat x =
+   \hat x(\beta + \delta) - \hat x(\beta)$, is added to its standard error in
+   quadrature: $\sigma^2 = (\sqrt{\max(1,\tau)}\,\sigma_{\text{Laplace}})^2 + \Delta\hat x^2$
+   (the consider covariance of Schmidt's filter, by a secant instead of a derivative,
+   for β's whole range rather than a small step; `PushEstimate.pressure_shift`). The
+   same compiled fit runs it: β is an array in the program. A fit at the moved β that
+   fails leaves the standard errors as they were and makes the fit `not_identified`.
 
 **Scoring** (`score_estimate`). Where the recording has the object's true pose, the
 errors are taken at the samples of the window where it is valid: the final position
@@ -153,6 +165,12 @@ _REPORT_NAMES = {
 VIBRATION_GUESS = 0.25
 #: The values of κ that `noise_and_vibration` compares.
 VIBRATION_GRID = np.linspace(0.0, 2.0, 401)
+#: The default standard deviation of the support pressure β when it is not fitted
+#: (`estimate_recording(pressure_std=...)`): β anywhere in its range [0, 1] with equal
+#: odds, σ = 1/√12. A real object rests unevenly and nobody knows how, so its pressure
+#: is a consider parameter (Schmidt): not fitted, but its uncertainty enters every
+#: standard error (`fit_recording`, step 7 of the module docs).
+PRESSURE_STD = 1.0 / math.sqrt(12.0)
 #: Fewest samples in the model's window.
 MIN_WINDOW = 20
 #: The noise guess (dyn) when the recording has no still samples before the push.
@@ -232,6 +250,10 @@ class PushEstimate:
       error above was multiplied (τ, the residuals' long-run variance ratio, is
       `residual_tau`); `alternatives`: `[(u₀, Δχ²), ...]` other contacts the data
       cannot rule out (`ambiguous`).
+    - `pressure_shift`: the consider term of the unfitted support pressure (module
+      docs, step 7), added in quadrature to the standard errors above, or None when β
+      is fitted or `pressure_std` is 0: `{"std": σ_β, "delta": δ, "params": {name:
+      Δ}, "final_pose": (Δx, Δy, Δθ)}`.
     - `source`: the recording's name; `system`: the object with the fitted parameters
       (μ, μ_c, β) and the chosen edge; `push`: the finger motion of the window (t = 0
       at its start).
@@ -262,6 +284,7 @@ class PushEstimate:
     residual_tau: float = 1.0
     alternatives: tuple = ()
     force_vibration: float | None = None
+    pressure_shift: dict | None = None
 
     @property
     def u0(self) -> tuple[float, float]:
@@ -577,6 +600,7 @@ def estimate_recording(
     refit_noise: bool = True,
     forward: str = "grid",
     vibration: float | None = VIBRATION_GUESS,
+    pressure_std: float = PRESSURE_STD,
 ) -> PushEstimate:
     """The maximum-likelihood pose and motion of one recorded push (module docs).
 
@@ -605,6 +629,9 @@ def estimate_recording(
       (default: `pushjax.simulate_grid`, whose program compiles about 5 times faster,
       with forces within ~1 % of the readings' noise of `pushjax.simulate`'s) or
       `"events"`. Frictionless and rolling contact always use their one solve.
+    - `pressure_std`: the standard deviation of the scenario's support pressure β
+      when `"pressure"` is not in `fit` (module docs, step 7; default `PRESSURE_STD`,
+      β anywhere in [0, 1]); 0 when β is known.
 
     Raises `pushjax.RecordingError` (one line) when the finger never pushes or never
     touches the object, and `pushjax.InputError` on bad options.
@@ -623,6 +650,7 @@ def estimate_recording(
         starts=starts,
         forward=forward,
         vibration=vibration,
+        pressure_std=pressure_std,
     )
     return fit_recording(problem, refit_noise=refit_noise)
 
@@ -631,8 +659,10 @@ def estimate_recording(
 class RecordingProblem:
     """A recording made ready for the fit (`prepare_recording`): the estimator on the
     window's push, its data (padded), the window `(i_s, i_e)`, whether to run the edge
-    bank, the recording and its full push, and `moving_samples`, the samples during
-    which the finger moves (`motion_span`; `short_window` counts against it)."""
+    bank, the recording and its full push, `moving_samples`, the samples during
+    which the finger moves (`motion_span`; `short_window` counts against it), and
+    `pressure_std`, the support pressure's standard deviation where it is not fitted
+    (0: known; module docs, step 7)."""
 
     estimator: MLEEstimator
     data: MLEData
@@ -641,6 +671,7 @@ class RecordingProblem:
     recording: PushRecording
     push: Push
     moving_samples: int = 0
+    pressure_std: float = 0.0
 
 
 def prepare_recording(
@@ -658,12 +689,13 @@ def prepare_recording(
     starts: int = 12,
     forward: str = "grid",
     vibration: float | None = VIBRATION_GUESS,
+    pressure_std: float = PRESSURE_STD,
 ) -> RecordingProblem:
     """Steps 1–3 of the module docs: the push, the window, the guesses and the data.
 
     **Arguments:** `system`, `recording`, `edge`, `fit`, `loss`, `contact`,
     `start_fraction`, `end_fraction`, `force_threshold`, `num_samples`, `starts`,
-    `forward` and `vibration`, as for `estimate_recording`. **Returns** a
+    `forward`, `vibration` and `pressure_std`, as for `estimate_recording`. **Returns** a
     `RecordingProblem`. Raises
     `pushjax.RecordingError` (one line) when the finger never pushes or never touches
     the object.
@@ -677,6 +709,11 @@ def prepare_recording(
                 f"estimate.edge: {edge} is not a pushable edge of the object; choose from "
                 f"{pushable_edges(system)}"
             )
+    if not (isinstance(pressure_std, int | float) and 0.0 <= pressure_std <= 1.0):
+        raise InputError(
+            f"estimate.pressure_std: must be a number in [0, 1] (the support pressure's "
+            f"standard deviation), got {pressure_std!r}"
+        )
     if not 0.0 < start_fraction < end_fraction <= 1.0:
         raise InputError(
             "estimate: need 0 < start_fraction < end_fraction <= 1, got "
@@ -780,8 +817,9 @@ def prepare_recording(
     # need not fall to zero in the rests of a cropped recording).
     span = motion_span(t, recording.finger)
     moving_samples = 0 if span is None else int(np.sum((t >= span[0]) & (t <= span[1])))
+    consider = 0.0 if "support_pressure" in names else float(pressure_std)
     return RecordingProblem(
-        est, data, (i_s, i_e), edge == "auto", recording, push, moving_samples
+        est, data, (i_s, i_e), edge == "auto", recording, push, moving_samples, consider
     )
 
 
@@ -830,7 +868,47 @@ def fit_recording(problem: RecordingProblem, *, refit_noise: bool = True) -> Pus
     estimate, normals = _estimate(
         est, data, bank_result, best, problem.recording, problem.push, i_s, i_e, noise
     )
-    return _checked(estimate, normals, est, data, best, problem, first_u0)
+    shift = None
+    if problem.pressure_std > 0:
+        shift = _pressure_shift(est, data, bank_result, best, problem.pressure_std, K)
+    return _checked(estimate, normals, est, data, best, problem, first_u0, shift)
+
+
+def _pressure_shift(est, data, bank_result, best, std: float, K: int) -> dict:
+    """The consider term of the support pressure (module docs, step 7): the fit
+    repeated with β moved by δ = ±`std` (towards the middle of [0, 1]; the step shrunk
+    to the room left in the range, and the shift scaled back up to `std`), from the
+    first fit's state. **Returns** `{"std", "delta", "params": {name: Δ}, "pose": (K,
+    3) Δ, "u": (K,) Δ, "finite": bool}` (the estimator's parameter names)."""
+    if bank_result is not None:  # the bank's edge as `_bank_fn` gives it: one program
+        best_edge = int(np.asarray(bank_result.best))
+        est = eqx.tree_at(lambda x: x.system.edge, est, jnp.asarray(best_edge))
+    beta = float(est.system.support_pressure)
+    up, down = 1.0 - beta, beta
+    delta = min(std, up) if up >= down else -min(std, down)
+    scale = std / abs(delta) if delta != 0 else 0.0
+    moved = eqx.tree_at(
+        lambda x: x.system.support_pressure, est, jnp.asarray(beta + delta)
+    )
+    other = _fit_fn(moved, data, jnp.asarray(np.asarray(best.states[0])))
+    d_theta = (np.asarray(other.theta) - np.asarray(best.theta)) * scale
+    d_pose = np.asarray(other.pose)[:K] - np.asarray(best.pose)[:K]
+    d_pose[:, 2] = _wrap(d_pose[:, 2])
+    d_pose = d_pose * scale
+    d_u = (np.asarray(other.states)[:K, 1] - np.asarray(best.states)[:K, 1]) * scale
+    finite = bool(
+        not int(other.status) & MLEStatus.FAILED
+        and np.all(np.isfinite(d_theta))
+        and np.all(np.isfinite(d_pose))
+    )
+    return {
+        "std": std,
+        "delta": delta,
+        "params": dict(zip(est.parameter_names(), (float(d) for d in d_theta), strict=True)),
+        "pose": d_pose,
+        "u": d_u,
+        "finite": finite,
+    }
 
 
 #: `_fit_fn`'s `x0` for a fit without a start of its own (at rest mid-edge): one array
@@ -983,11 +1061,12 @@ def _estimate(est, data, bank_result, best, recording, push, i_s, i_e, noise):
 
 
 def _checked(
-    estimate: PushEstimate, normals, est, data, best, problem, first_u0=None
+    estimate: PushEstimate, normals, est, data, best, problem, first_u0=None, shift=None
 ) -> PushEstimate:
     r"""`estimate` with the checks of `_recording_checks` applied: its standard errors
-    inflated by $\sqrt{\max(1, τ)}$, and its status flags and their sentences.
-    `normals` `(K, 2)`: the contact normals along the window (`_estimate`);
+    inflated by $\sqrt{\max(1, τ)}$ and, with `shift` (`_pressure_shift`), widened by
+    the support pressure's consider term in quadrature; its status flags and their
+    sentences. `normals` `(K, 2)`: the contact normals along the window (`_estimate`);
     `first_u0`: u₀ of the first fit, before the noise refit (None without one)."""
     i_s, i_e = problem.window
     K = i_e - i_s + 1
@@ -997,6 +1076,19 @@ def _checked(
     tau = long_run_variance_ratio(residual, valid, period)
     inflation = math.sqrt(max(1.0, tau))
     params = {k: (v, se * inflation) for k, (v, se) in estimate.params.items()}
+    pose_std, u_std = estimate.pose_std * inflation, estimate.u_std * inflation
+    pressure_shift = None
+    if shift is not None and shift["finite"]:
+        by_report = {_REPORT_NAMES.get(k, k): d for k, d in shift["params"].items()}
+        params = {k: (v, math.hypot(se, by_report.get(k, 0.0))) for k, (v, se) in params.items()}
+        pose_std = np.hypot(pose_std, shift["pose"])
+        u_std = np.hypot(u_std, shift["u"])
+        pressure_shift = {
+            "std": float(shift["std"]),
+            "delta": float(shift["delta"]),
+            "params": by_report,
+            "final_pose": tuple(float(d) for d in shift["pose"][-1]),
+        }
     labels, messages = [], []
     flags = int(best.status)
     system = estimate.system
@@ -1015,6 +1107,11 @@ def _checked(
         problems.insert(0, S0_AT_BOUND)
     if flags & MLEStatus.ILL_CONDITIONED:
         problems.insert(0, "the information matrix is singular")
+    if shift is not None and not shift["finite"]:
+        problems.append(
+            f"the fit with the support pressure moved by {shift['delta']:+.3g} failed, so "
+            "the pressure's effect on the estimates is unknown"
+        )
     if problems:
         labels.append("not_identified")
         messages.append("not identified: " + "; ".join(dict.fromkeys(problems)))
@@ -1081,13 +1178,14 @@ def _checked(
     return dataclasses.replace(
         estimate,
         params=params,
-        pose_std=estimate.pose_std * inflation,
-        u_std=estimate.u_std * inflation,
+        pose_std=pose_std,
+        u_std=u_std,
         status=tuple(labels) or ("ok",),
         status_messages=tuple(messages),
         stderr_inflation=inflation,
         residual_tau=tau,
         alternatives=tuple(alternatives),
+        pressure_shift=pressure_shift,
     )
 
 
