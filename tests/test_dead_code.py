@@ -148,3 +148,17 @@ def test_configured_paths_exist():
     patterns = {glob: glob.lstrip("/") + ("*" if glob.endswith("/") else "") for glob in reincluded}
     unmatched += [f"!{glob}" for glob, p in patterns.items() if not fnmatch.filter(files, p)]
     assert not unmatched, f"match no file: {', '.join(unmatched)}"
+
+
+def test_sources_hold_no_tab_characters():
+    """No literal TAB in the Python sources: in a docstring's LaTeX a TAB is what `\\t`
+    in a non-raw string becomes (`\\theta`, `\\text` and `\\top` lose their first two
+    characters), and the style indents with spaces."""
+    tabbed = [
+        f"{path.relative_to(ROOT)}:{number}"
+        for folder in USERS
+        for path in sorted(folder.rglob("*.py"))
+        for number, line in enumerate(path.read_text().splitlines(), 1)
+        if "\t" in line
+    ]
+    assert not tabbed, tabbed

@@ -280,11 +280,11 @@ def _linearised(est: MLEEstimator, data: MLEData, estimate0: Array) -> Estimator
     one forward-mode solve gives the
     residuals $r_i$ and Jacobian $J_i$ of every sample at θ_lin, up to the horizon of
     the next re-linearisation. Each update k until then is the Gauss–Newton step
-    $\hat	heta_k = 	heta_	ext{lin} - H_k^{-1} b_k$ with
-    $H_k = \sum_{i \le j_k} J_i^	op J_i$, $b_k = \sum_{i \le j_k} J_i^	op r_i$
+    $\hat\theta_k = \theta_\text{lin} - H_k^{-1} b_k$ with
+    $H_k = \sum_{i \le j_k} J_i^\top J_i$, $b_k = \sum_{i \le j_k} J_i^\top r_i$
     (cumulative sums; a tiny Marquardt damping keeps an early, nearly singular $H_k$
     finite), projected into the box, and its covariance is $H_k^{-1}$. Its states are
-    the linearised model $x_	ext{lin}(t) + S(t)(\hat	heta_k - 	heta_	ext{lin})$.
+    the linearised model $x_\text{lin}(t) + S(t)(\hat\theta_k - \theta_\text{lin})$.
     """
     K = data.times.shape[0]
     idx = update_indices(est, K)
