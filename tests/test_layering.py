@@ -1,6 +1,7 @@
 """The package's layers import downward only, and its modules import without cycles.
 
-The layers, bottom to top (STYLE.md, "Layers import downward only"): the base modules
+The layers, bottom to top (a module imports only from its own layer or those below
+it, so that each concept can be read without the ones built on it): the base modules
 (`_types`, `_errors`, `_version`), then model, simulation, observability, estimators,
 sensing, calibration, experiments, plotting, cli. The test reads every module's
 imports with `ast` (function-local imports included, since they run too) and fails
