@@ -198,7 +198,7 @@ QUICK_COMPILE_FILES = frozenset(
 
 
 @pytest.fixture(scope="module", autouse=True)
-def _release_compiled_programs(request):
+def _module_compilation(request):
     """Each module's XLA optimisation (`QUICK_COMPILE_FILES`); after it, the in-memory
     caches are emptied, so no module runs a program compiled at another level (the
     persistent cache keys the level: its entries never mix)."""

@@ -98,6 +98,7 @@ from .._estimators._mle import (
     predicted_readings,
     pushable_edges,
 )
+from .._estimators._base import positive_number
 from .._estimators._mle._parameters import _system, _unpack
 from .._model._dynamics import contact_frame
 from .._model._push import Push, finger_motion
@@ -709,10 +710,11 @@ def prepare_recording(
                 f"estimate.edge: {edge} is not a pushable edge of the object; choose from "
                 f"{pushable_edges(system)}"
             )
-    if not (isinstance(pressure_std, int | float) and 0.0 <= pressure_std <= 1.0):
+    pressure_std = positive_number(pressure_std, "estimate.pressure_std", allow_zero=True)
+    if pressure_std > 1.0:
         raise InputError(
-            f"estimate.pressure_std: must be a number in [0, 1] (the support pressure's "
-            f"standard deviation), got {pressure_std!r}"
+            "estimate.pressure_std: must be at most 1 (the support pressure's standard "
+            f"deviation, on its range [0, 1]), got {pressure_std!r}"
         )
     if not 0.0 < start_fraction < end_fraction <= 1.0:
         raise InputError(
@@ -817,7 +819,7 @@ def prepare_recording(
     # need not fall to zero in the rests of a cropped recording).
     span = motion_span(t, recording.finger)
     moving_samples = 0 if span is None else int(np.sum((t >= span[0]) & (t <= span[1])))
-    consider = 0.0 if "support_pressure" in names else float(pressure_std)
+    consider = 0.0 if "support_pressure" in names else pressure_std
     return RecordingProblem(
         est, data, (i_s, i_e), edge == "auto", recording, push, moving_samples, consider
     )
@@ -880,13 +882,12 @@ def _pressure_shift(est, data, bank_result, best, std: float, K: int) -> dict:
     to the room left in the range, and the shift scaled back up to `std`), from the
     first fit's state. **Returns** `{"std", "delta", "params": {name: Δ}, "pose": (K,
     3) Δ, "u": (K,) Δ, "finite": bool}` (the estimator's parameter names)."""
-    if bank_result is not None:  # the bank's edge as `_bank_fn` gives it: one program
-        best_edge = int(np.asarray(bank_result.best))
-        est = eqx.tree_at(lambda x: x.system.edge, est, jnp.asarray(best_edge))
+    est = _with_edge(est, bank_result)
     beta = float(est.system.support_pressure)
     up, down = 1.0 - beta, beta
+    # The larger room is at least 1/2, so the step is never 0 (std > 0).
     delta = min(std, up) if up >= down else -min(std, down)
-    scale = std / abs(delta) if delta != 0 else 0.0
+    scale = std / abs(delta)
     moved = eqx.tree_at(
         lambda x: x.system.support_pressure, est, jnp.asarray(beta + delta)
     )
@@ -941,10 +942,13 @@ def _predict(est, data, theta):
 
 
 def _with_edge(est: MLEEstimator, bank_result) -> MLEEstimator:
-    """`est` on the bank's most probable edge (`EdgeBank.best`), if a bank ran."""
+    """`est` on the bank's most probable edge (`EdgeBank.best`), if a bank ran. The
+    edge is set as `_bank_fn` and `prepare_recording` set it (`jnp.asarray` of an
+    int), so a fit on it reuses their compiled program."""
     if bank_result is None:
         return est
-    return eqx.tree_at(lambda x: x.system.edge, est, bank_result.best)
+    edge = int(np.asarray(bank_result.best))
+    return eqx.tree_at(lambda x: x.system.edge, est, jnp.asarray(edge))
 
 
 def _raw_residuals(est, data, theta, K, valid, bank_result):
